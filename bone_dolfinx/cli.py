@@ -27,6 +27,9 @@ def main(argv=None) -> int:
     run.add_argument("--out", help="output directory (default: results/<scene name>)")
     run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                      help="override a scene key (repeatable)")
+    run.add_argument("--preset", choices=("fast", "balanced", "accurate"),
+                     help="scale the scene's mesh and time step along the measured front (README, Presets); "
+                     "keys given with --set stay as given")
     run.add_argument("-v", "--verbose", action="store_true")
     from bone_dolfinx import study  # no dolfinx at import
 
@@ -48,7 +51,7 @@ def main(argv=None) -> int:
         if args.restart is not None:
             from bone_dolfinx import checkpoint
 
-            if args.scene or args.set or args.out:
+            if args.scene or args.set or args.out or args.preset:
                 raise SceneError("--restart DIR takes no scene, --set or --out: it continues the run saved "
                                  "in DIR")
             out = Path(args.restart)
@@ -57,7 +60,7 @@ def main(argv=None) -> int:
         else:
             if args.scene is None:
                 raise SceneError("expected a scene file (bone-dolfinx run SCENE.toml) or --restart DIR")
-            scene = load_scene(args.scene, args.set)
+            scene = load_scene(args.scene, args.set + ([f"preset={args.preset}"] if args.preset else []))
             out = Path(args.out) if args.out else Path("results") / scene["name"]
             sim = Simulation(scene, out, MPI.COMM_WORLD)  # everything is checked before anything is written
     except (SceneError, GeometryError, StabilityError) as e:

@@ -11,6 +11,8 @@ import math
 import tomllib
 from pathlib import Path
 
+from bone_dolfinx.presets import PRESETS, apply_preset
+
 logger = logging.getLogger(__name__)
 
 
@@ -59,6 +61,9 @@ SCHEMA = {
              # Adaptive hold steps: Δt grows by dt_growth per converged step (not after a cut) up to dt_max
              # (default 1000 dt), ending at the fixed schedule's end time or at biological equilibrium.
              "adaptive": (bool, False), "dt_growth": (NUMBER, 1.5), "dt_max": (NUMBER, None),
+             # With adaptive: the local error allowed per hold step, relative to density.reference; Δt then
+             # follows implicit Euler's error estimate (steps above it are redone). 0: growth only.
+             "error_tol": (NUMBER, 0.0),
              # Stop once max|Δρ|/Δt of a hold step falls below this (0: never; g/cm³ per unit time).
              "equilibrium_rate": (NUMBER, 0.0)},
     # Muscle forces of Taylor et al. 2009, Table 1, on the humerus patches (bone_dolfinx.loads).
@@ -96,7 +101,7 @@ PROFILE = {
     "method": (str, "project"),
 }
 PROFILE_CHOICES = {"profile": ("hat", "gaussian"), "method": ("project", "interpolate")}
-TOP = {"name": (str, "scene")}
+TOP = {"name": (str, "scene"), "preset": (str, None)}  # preset: bone_dolfinx.presets
 CHOICES = {
     ("mesh", "shape"): ("interval", "rectangle", "box", "humerus", "surface"),
     ("mesh", "units"): ("mm", "m", "cm"),
@@ -166,9 +171,11 @@ def validate(raw: dict) -> dict:
     for key in raw:
         if key not in known:
             raise _unknown(key, known, "")
-    scene = {"name": raw.get("name", TOP["name"][1])}
+    scene = {"name": raw.get("name", TOP["name"][1]), "preset": raw.get("preset")}
     if not isinstance(scene["name"], str):
         raise SceneError(f"'name' = {scene['name']!r}: expected a string")
+    if scene["preset"] is not None and (not isinstance(scene["preset"], str) or scene["preset"] not in PRESETS):
+        raise SceneError(f"'preset' = {scene['preset']!r}: expected one of {', '.join(PRESETS)}")
     if "mesh" not in raw:
         raise SceneError("missing section '[mesh]': expected a table with at least 'shape'")
     for section, schema in SCHEMA.items():
@@ -295,6 +302,9 @@ def validate(raw: dict) -> dict:
     if scene["time"]["dt_max"] is None:
         scene["time"]["dt_max"] = 1000.0 * scene["time"]["dt"]
     _positive(scene, "time", "dt_max")
+    _positive(scene, "time", "error_tol", strict=False)
+    if scene["time"]["error_tol"] > 0 and not scene["time"]["adaptive"]:
+        raise SceneError(f"'time.error_tol' = {scene['time']['error_tol']}: needs time.adaptive = true")
     names = set()
     for i, probe in enumerate(scene["probe"]):
         probe["point"] = _numbers(probe["point"], f"probe[{i}].point", d)
@@ -361,7 +371,7 @@ def load_scene(path, overrides=()) -> dict:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"scene file '{path}': not valid TOML ({e})") from None
-    scene = validate(apply_overrides(raw, list(overrides)))
+    scene = _resolve(raw, overrides)
     scene["source"] = str(path)
     # A mesh file named in the scene is relative to the scene file; one given with --set, to the caller.
     file = scene["mesh"]["file"]
@@ -372,4 +382,11 @@ def load_scene(path, overrides=()) -> dict:
 
 def from_dict(raw: dict, overrides=()) -> dict:
     """Validate a scene given as a dict (tests and demos build scenes in Python)."""
-    return validate(apply_overrides(raw, list(overrides)))
+    return _resolve(raw, overrides)
+
+
+def _resolve(raw: dict, overrides) -> dict:
+    """--set overrides, then the preset (never on a key given with --set), then validation."""
+    raw = apply_overrides(raw, list(overrides))
+    apply_preset(raw, explicit=[o.split("=", 1)[0].strip() for o in overrides])
+    return validate(raw)

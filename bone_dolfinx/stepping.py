@@ -67,6 +67,7 @@ class Simulation:
         self.status, self.message = "running", ""
         self.observers = []  # callables f(sim), called at step 0 and after every accepted step
         self.restarted_from = None  # the checkpoint step, after checkpoint.restore
+        self._last_rate = None  # (Δρ/Δt per density dof, Δt) of the last uncut hold step: time.error_tol
         den = scene["density"]
         if scene.get("mechanics", True) and den["m"] <= den["n"]:  # only with density.allow_unstable
             logger.warning("density.m = %g <= density.n = %g: the density law is unstable (allow_unstable); "
@@ -75,7 +76,8 @@ class Simulation:
     # --- one step, with cuts -------------------------------------------------------------------------------
     def _attempt(self, t1: float, lf1: float) -> dict:
         m = self.model
-        m.dt.value = t1 - self.t
+        t0 = self.t
+        m.dt.value = t1 - t0
         m.load_factor.value = lf1
         u_old = m.u.x.array.copy()
         m.rho_k.x.array[:] = m.rho_n.x.array
@@ -100,11 +102,12 @@ class Simulation:
             m.rho_k.x.array[:] = m.rho_n.x.array
             return {"ok": False, "problem": problem, "newton_iterations": its, "residual_norms": norms}
         n = m.rho_k.function_space.dofmap.index_map.size_local * m.rho_k.function_space.dofmap.index_map_bs
-        change = np.max(np.abs(m.rho_k.x.array[:n] - m.rho_n.x.array[:n]), initial=0.0)
+        delta = m.rho_k.x.array[:n] - m.rho_n.x.array[:n]
+        change = np.max(np.abs(delta), initial=0.0)
         m.accept()
         self.t, self.load_factor = t1, lf1
         return {"ok": True, "newton_iterations": its, "residual_norms": norms,
-                "linear_iterations": self.solver.linear_iterations,
+                "linear_iterations": self.solver.linear_iterations, "rate": delta / (t1 - t0),
                 "max_density_change": self.comm.allreduce(float(change), op=MPI.MAX)}
 
     def _advance(self, t1: float, lf1: float, depth: int = 0) -> dict:
@@ -122,7 +125,7 @@ class Simulation:
                 "residual_norms": second["residual_norms"],
                 "linear_iterations": first["linear_iterations"] + second["linear_iterations"],
                 "max_density_change": first["max_density_change"] + second["max_density_change"],
-                "cuts": 1 + first["cuts"] + second["cuts"]}
+                "rate": second["rate"], "cuts": 1 + first["cuts"] + second["cuts"]}
 
     # --- records ---------------------------------------------------------------------------------------
     def _record(self, result: dict, dt: float) -> dict:
@@ -131,6 +134,7 @@ class Simulation:
                "max_density_change": result["max_density_change"],
                "newton_iterations": result["newton_iterations"], "residual_norms": result["residual_norms"],
                "linear_iterations": result["linear_iterations"], "cuts": result["cuts"],
+               "error_estimate": result["error_estimate"], "rejected": result["rejected"],
                "density": m.density_stats(), "mass": m.mass()}
         u = getattr(m, "displacement", m.u)  # FluxModel: the collapsed displacement (None: no mechanics)
         if self.probe is not None and u is not None:
@@ -179,9 +183,74 @@ class Simulation:
             yield fixed[self.step]
         while self.t < t_end * (1 - 1e-12):
             last = self.records[-1] if self.records and self.records[-1]["step"] > n_load else None
-            dt = tm["dt"] if last is None else (last["dt"] if last["cuts"] else
-                                                min(last["dt"] * tm["dt_growth"], tm["dt_max"]))
-            yield (min(self.t + dt, t_end), 1.0)
+            if last is None:
+                dt = tm["dt"]
+            elif last["cuts"]:
+                dt = last["dt"]
+            elif last.get("error_estimate") is not None:  # time.error_tol: the step the estimate allows
+                dt = last["dt"] * self._dt_factor(last["error_estimate"], tm["dt_growth"])
+            else:
+                dt = last["dt"] * tm["dt_growth"]
+            yield (min(self.t + min(dt, tm["dt_max"]), t_end), 1.0)
+
+    # --- local error control (time.error_tol) ----------------------------------------------------------
+    MAX_REJECTIONS = 10
+
+    def _tolerance(self) -> float:
+        """Absolute local density error allowed per hold step: time.error_tol × density.reference."""
+        tm = self.scene["time"]
+        return tm["error_tol"] * self.scene["density"]["reference"] if tm["adaptive"] else 0.0
+
+    def _dt_factor(self, error: float, growth: float) -> float:
+        """The usual controller for a first-order method: Δt ∝ √(tol/e), with a safety 0.9, within [0.2, growth]."""
+        if error <= 0.0:
+            return growth
+        return min(growth, max(0.2, 0.9 * self._tolerance() / error))
+
+    def _error_estimate(self, result: dict, dt: float):
+        """Implicit Euler's local error Δt²/2·max|ρ̈|, with ρ̈ from this and the previous hold step's rates
+        (Δρ/Δt at every density dof); None without a previous uncut hold step."""
+        if self._last_rate is None or result["cuts"]:
+            return None
+        rate0, dt0 = self._last_rate
+        local = np.max(np.abs(result["rate"] - rate0), initial=0.0)
+        return self.comm.allreduce(float(local), op=MPI.MAX) * dt / (dt + dt0)
+
+    def _snapshot(self):
+        m = self.model
+        funcs = {id(f): f for f in (m.u, m.rho_n, m.rho_k, getattr(m, "w_n", None),
+                                    getattr(m, "nodal_density", None)) if f is not None}
+        return [(f, f.x.array.copy()) for f in funcs.values()], self.t, self.load_factor
+
+    def _restore(self, snap) -> None:
+        arrays, self.t, self.load_factor = snap
+        for f, a in arrays:
+            f.x.array[:] = a
+
+    def _controlled(self, t1: float, lf1: float):
+        """_advance; with time.error_tol, a hold step whose error estimate exceeds the tolerance is undone and
+        redone with the Δt the estimate allows (at most MAX_REJECTIONS times). Returns (result, t1)."""
+        tol, hold = self._tolerance(), self.step >= self.scene["time"]["load_steps"]
+        rejected, newton, linear = 0, 0, 0
+        while True:
+            snap = self._snapshot() if tol > 0 and hold else None
+            t0 = self.t
+            result = self._advance(t1, lf1)
+            estimate = self._error_estimate(result, t1 - t0) if snap is not None else None
+            if estimate is None or estimate <= tol or rejected == self.MAX_REJECTIONS:
+                break
+            logger.info("step %d: local error estimate %.3g > %.3g; redoing it with a smaller step",
+                        self.step + 1, estimate, tol)
+            rejected += 1
+            newton += result["newton_iterations"]
+            linear += result["linear_iterations"]
+            self._restore(snap)
+            t1 = t0 + (t1 - t0) * self._dt_factor(estimate, 1.0)
+        result.update(error_estimate=estimate, rejected=rejected,
+                      newton_iterations=result["newton_iterations"] + newton,
+                      linear_iterations=result["linear_iterations"] + linear)
+        self._last_rate = (result["rate"], t1 - t0) if hold and not result["cuts"] else None
+        return result, t1
 
     def _at_equilibrium(self, rec: dict) -> bool:
         rate = self.scene["time"]["equilibrium_rate"]
@@ -212,7 +281,7 @@ class Simulation:
         try:
             for t1, lf1 in self._steps(steps):
                 t0 = self.t
-                result = self._advance(t1, lf1)
+                result, t1 = self._controlled(t1, lf1)
                 self.step += 1
                 rec = self._record(result, t1 - t0)
                 self.records.append(rec)

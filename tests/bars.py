@@ -97,3 +97,17 @@ def equilibrium(d, traction, ref=1.0, psi_s=0.01, n=2.0, m=3.0, a_max=3.0):
     a = brentq(axial, 1.0 + 1e-9, a_max, xtol=1e-15)
     psi, _, _ = _neo(a, lateral(a), d)
     return ref * (psi / psi_s) ** (1 / (m - n)), a, lateral(a)
+
+
+def reference_ode(d, traction, t_end, rho0=1.0, ref=1.0, psi_s=0.01, c=1.0, n=2.0, m=3.0):
+    """ρ(t_end) of the exact 0-D history under a constant traction from t = 0: dρ/dt = c[(ρ/ρ*)^(n−m) ψ_neo − ψ*]
+    integrated with scipy's adaptive Runge-Kutta (rtol 1e-12) — independent of the implicit Euler steps."""
+    from scipy.integrate import solve_ivp
+
+    def rate(_t, y):
+        rho = y[0]
+        a = _stretch(traction / (rho / ref) ** n, d)
+        return [c * ((rho / ref) ** (n - m) * _neo(a, _lateral(a, d), d)[0] - psi_s)]
+
+    sol = solve_ivp(rate, (0.0, t_end), [rho0], method="DOP853", rtol=1e-12, atol=1e-14)
+    return float(sol.y[0, -1])

@@ -3,7 +3,7 @@ equilibrium stopping rule (max|Δρ|/Δt below a rate) ends the run."""
 
 import pytest
 
-from bars import bar_scene, equilibrium
+from bars import bar_scene, equilibrium, reference_ode
 from bone_dolfinx.stepping import run_scene
 
 
@@ -29,3 +29,46 @@ def test_equilibrium_rule_stops_a_fixed_schedule():
     assert len(run["steps"]) < 100
     assert last["max_density_change"] / last["dt"] < 1e-9
     assert last["density"]["mean"] == pytest.approx(equilibrium(1, 0.5)[0], rel=1e-7)
+
+
+def _controlled_bar(tol, t_end=30.0):
+    """1-D bar under a constant traction (applied in a first step of 1e-5), error-controlled hold steps."""
+    scene = bar_scene(d=1, traction=0.5, dt=0.1, load_steps=1, hold_steps=int(t_end / 0.1))
+    scene["time"].update(load_dt_scale=1e-4, adaptive=True, error_tol=tol, dt_growth=2.0)
+    return run_scene(scene)
+
+
+def test_error_control_meets_its_tolerance_and_converges():
+    """time.error_tol bounds the local error per unit time, so the final error against the exact history
+    (scipy's DOP853 on the 0-D law, not implicit Euler) is at most error_tol·ρ*·duration, and falls with it."""
+    t_end = 30.0
+    exact = reference_ode(1, 0.5, t_end + 1e-5)  # the load step (load_dt_scale × dt = 1e-5), then t_end of hold
+    errors, steps = [], []
+    for tol in (1e-4, 1e-5):
+        run = _controlled_bar(tol, t_end)
+        last = run["steps"][-1]
+        assert last["time"] == pytest.approx(t_end + 1e-5, rel=1e-12)
+        errors.append(abs(last["density"]["mean"] - exact))
+        steps.append(len(run["steps"]))
+        assert errors[-1] <= tol * t_end
+        # every accepted hold step kept its estimate within the tolerance (the rejected ones were redone)
+        estimates = [s["error_estimate"] for s in run["steps"] if s["error_estimate"] is not None]
+        assert estimates and max(estimates) <= tol * (1 + 1e-12)
+    assert errors[1] < errors[0] / 3 and steps[1] > steps[0]
+
+
+def test_error_control_redoes_a_step_that_is_too_large():
+    run = _controlled_bar(1e-5)
+    rejected = [s for s in run["steps"] if s["rejected"]]
+    assert rejected, "a step above the tolerance should have been redone"
+    fixed_dts = [s["dt"] for s in run["steps"][2:]]
+    assert max(fixed_dts) > 5 * min(fixed_dts)  # Δt follows the estimate, not a fixed growth law
+
+
+def test_error_control_reaches_the_equilibrium():
+    rho_eq = equilibrium(3, 0.5)[0]
+    scene = bar_scene(d=3, traction=0.5, dt=2.0, load_steps=5, hold_steps=4000)
+    scene["time"].update(adaptive=True, error_tol=1e-4, equilibrium_rate=1e-12)
+    run = run_scene(scene)
+    assert run["steps"][-1]["density"]["mean"] == pytest.approx(rho_eq, rel=1e-8)
+    assert "biological equilibrium" in run["message"] and len(run["steps"]) < 100
