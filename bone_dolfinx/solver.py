@@ -39,6 +39,10 @@ def default_parameters(ndofs: int, linear: str = "auto", lu_threshold: int = 50_
             "pc_type": "gamg",
             "pc_gamg_type": "agg",
             "pc_gamg_coarse_eq_limit": 1000,
+            # Drop weak couplings when aggregating (make bench, benchmarks/gamg_options.py): CG iterations
+            # 87 → 24 on the 300k humerus (solve 17.7 → 5.4 s), neutral on the box (22 → 19). ksp_rtol stays
+            # tight so the Newton direction, and with it the quadratic convergence, is the exact one.
+            "pc_gamg_threshold": 0.02,
             "mg_levels_ksp_type": "chebyshev",
             "mg_levels_pc_type": "jacobi",
             "mg_levels_esteig_ksp_type": "cg",
