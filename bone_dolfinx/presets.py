@@ -68,6 +68,9 @@ def apply_preset(raw: dict, explicit=()) -> dict:
     changed = {}
     if factors["h"] != 1.0 and isinstance(raw.get("mesh"), dict) and not explicit & set(MESH_KEYS):
         changed |= _scale_mesh(raw["mesh"], factors["h"])
+        if not changed:
+            logger.warning("preset %s: this scene's mesh has no mesh.cells or mesh.mesh_size to scale; "
+                           "only Δt is changed", name)
     if factors["dt"] != 1.0 and not explicit & set(TIME_KEYS):
         time = raw.setdefault("time", {})
         if isinstance(time, dict):
