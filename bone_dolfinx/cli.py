@@ -52,8 +52,8 @@ def main(argv=None) -> int:
             from bone_dolfinx import checkpoint
 
             if args.scene or args.set or args.out or args.preset:
-                raise SceneError("--restart DIR takes no scene, --set, --preset or --out: it continues the run saved "
-                                 "in DIR")
+                raise SceneError("--restart DIR takes no scene, --set, --preset or --out: it continues "
+                                 "the run saved in DIR")
             out = Path(args.restart)
             sim = Simulation(checkpoint.load_scene(out), out, MPI.COMM_WORLD)
             _say(f"restarting from the checkpoint of step {checkpoint.restore(sim, out)} in {out}")

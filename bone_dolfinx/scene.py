@@ -61,8 +61,8 @@ SCHEMA = {
              # Adaptive hold steps: Δt grows by dt_growth per converged step (not after a cut) up to dt_max
              # (default 1000 dt), ending at the fixed schedule's end time or at biological equilibrium.
              "adaptive": (bool, False), "dt_growth": (NUMBER, 1.5), "dt_max": (NUMBER, None),
-             # With adaptive: the local error allowed per hold step, relative to density.reference; Δt then
-             # follows implicit Euler's error estimate (steps above it are redone). 0: growth only.
+             # With adaptive: the local density error allowed per unit time, relative to density.reference;
+             # Δt then follows implicit Euler's error estimate (steps above it are redone). 0: growth only.
              "error_tol": (NUMBER, 0.0),
              # Stop once max|Δρ|/Δt of a hold step falls below this (0: never; g/cm³ per unit time).
              "equilibrium_rate": (NUMBER, 0.0)},

@@ -197,19 +197,21 @@ class Simulation:
     MAX_REJECTIONS = 10
 
     def _tolerance(self) -> float:
-        """Absolute local density error allowed per hold step: time.error_tol × density.reference."""
+        """Local density error allowed per unit time: time.error_tol × density.reference (0: no control)."""
         tm = self.scene["time"]
         return tm["error_tol"] * self.scene["density"]["reference"] if tm["adaptive"] else 0.0
 
     def _dt_factor(self, error: float, growth: float) -> float:
-        """The usual controller for a first-order method: Δt ∝ √(tol/e), with a safety 0.9, within [0.2, growth]."""
+        """Error per unit time of a first-order method ∝ Δt, so Δt ∝ tol/e; safety 0.9, within [0.2, growth].
+        (Per unit time rather than per step: the final error then stays below about tol × duration.)"""
         if error <= 0.0:
             return growth
         return min(growth, max(0.2, 0.9 * self._tolerance() / error))
 
     def _error_estimate(self, result: dict, dt: float):
-        """Implicit Euler's local error Δt²/2·max|ρ̈|, with ρ̈ from this and the previous hold step's rates
-        (Δρ/Δt at every density dof); None without a previous uncut hold step."""
+        """Implicit Euler's local error per unit time, Δt/2·max|ρ̈|, with ρ̈ ≈ 2(r_n − r_{n−1})/(Δt_n + Δt_{n−1})
+        from this and the previous hold step's rates r = Δρ/Δt at every density dof (max over ranks too);
+        None without a previous uncut hold step."""
         if self._last_rate is None or result["cuts"]:
             return None
         rate0, dt0 = self._last_rate
@@ -237,7 +239,11 @@ class Simulation:
             t0 = self.t
             result = self._advance(t1, lf1)
             estimate = self._error_estimate(result, t1 - t0) if snap is not None else None
-            if estimate is None or estimate <= tol or rejected == self.MAX_REJECTIONS:
+            if estimate is None or estimate <= tol:
+                break
+            if rejected == self.MAX_REJECTIONS:
+                logger.warning("step %d: local error estimate %.3g still > time.error_tol × ρ* = %.3g after "
+                               "%d shorter retries; accepting it", self.step + 1, estimate, tol, rejected)
                 break
             logger.info("step %d: local error estimate %.3g > %.3g; redoing it with a smaller step",
                         self.step + 1, estimate, tol)
