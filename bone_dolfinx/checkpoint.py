@@ -4,7 +4,8 @@ DIR/checkpoint-<step>.bp holds the unknown u and the last converged density ρ_n
 the quadrature-density model: adios4dolfinx writes any element), written by adios4dolfinx in the input
 (original) cell order, so the mesh rebuilt from the scene reads them back on any partition.
 DIR/checkpoint.json names the newest complete .bp and holds the step, time, load factor, the Newton solver's
-load scale (its round-off floor test depends on it) and the step records so far. The .bp is written under a
+load scale (its round-off floor test depends on it) and the step records so far; with time.error_tol the
+.bp also holds the last hold step's rate Δρ/Δt (the next error estimate needs it). The .bp is written under a
 temporary name and renamed, then checkpoint.json is replaced atomically: a run killed at any moment leaves
 the previous or the new checkpoint, never a half-written one. Restart needs the same scene (DIR/scene.json,
 saved at the start of the run); the same number of ranks is not needed.
@@ -39,6 +40,8 @@ def save(sim) -> Path:
     import adios4dolfinx  # first: it makes adios2 load its MPI build, also in a serial run
     from adios4dolfinx.adios2_helpers import adios2  # the bindings it resolved
 
+    import dolfinx.fem as fem
+
     mode = adios2.Mode
     comm, out = sim.comm, Path(sim.out_dir)
     name = f"checkpoint-{sim.step:06d}.bp"
@@ -46,7 +49,13 @@ def save(sim) -> Path:
     if comm.rank == 0 and tmp.exists():
         shutil.rmtree(tmp)
     comm.barrier()
-    for i, (key, f) in enumerate(_functions(sim.model).items()):
+    functions = _functions(sim.model)
+    if sim._last_rate is not None:  # time.error_tol: the last hold step's Δρ/Δt, for the next error estimate
+        rate = fem.Function(sim.model.rho_n.function_space)
+        rate.x.array[: sim._last_rate[0].size] = sim._last_rate[0]
+        rate.x.scatter_forward()
+        functions["rate"] = rate
+    for i, (key, f) in enumerate(functions.items()):
         adios4dolfinx.write_function_on_input_mesh(tmp, f, mode=mode.Write if i == 0 else mode.Append,
                                                    time=0.0, name=key)
     comm.barrier()
@@ -56,7 +65,8 @@ def save(sim) -> Path:
         os.replace(tmp, out / name)
     meta = {"format": FORMAT, "checkpoint": name, "step": sim.step, "time": sim.t,
             "load_factor": sim.load_factor, "solver_scale": sim.solver.scale, "dofs": sim.ndofs,
-            "ranks": comm.size, "records": sim.records}
+            "ranks": comm.size, "records": sim.records,
+            "rate_dt": None if sim._last_rate is None else sim._last_rate[1]}
     write_json_atomic(out / POINTER, meta, comm)  # the commit point
     if comm.rank == 0:
         for old in out.glob("checkpoint-*.bp"):
@@ -82,6 +92,7 @@ def load_scene(directory) -> dict:
 def restore(sim, directory) -> int:
     """Set sim to the state of the checkpoint in DIR; returns its step. Collective."""
     import adios4dolfinx
+    import dolfinx.fem as fem
 
     directory = Path(directory)
     pointer = directory / POINTER
@@ -105,6 +116,12 @@ def restore(sim, directory) -> int:
     m = sim.model
     m.rho_k.x.array[:] = m.rho_n.x.array
     m.accept()
+    if meta.get("rate_dt") is not None:
+        rate = fem.Function(m.rho_n.function_space)
+        adios4dolfinx.read_function(bp, rate, time=0.0, name="rate")
+        imap = rate.function_space.dofmap.index_map
+        n = imap.size_local * rate.function_space.dofmap.index_map_bs
+        sim._last_rate = (rate.x.array[:n].copy(), meta["rate_dt"])
     sim.step, sim.t, sim.load_factor = meta["step"], meta["time"], meta["load_factor"]
     sim.solver.scale = meta["solver_scale"]
     sim.records = meta["records"]

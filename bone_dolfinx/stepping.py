@@ -255,7 +255,7 @@ class Simulation:
         result.update(error_estimate=estimate, rejected=rejected,
                       newton_iterations=result["newton_iterations"] + newton,
                       linear_iterations=result["linear_iterations"] + linear)
-        self._last_rate = (result["rate"], t1 - t0) if hold and not result["cuts"] else None
+        self._last_rate = (result["rate"], t1 - t0) if tol > 0 and hold and not result["cuts"] else None
         return result, t1
 
     def _at_equilibrium(self, rec: dict) -> bool:

@@ -241,3 +241,48 @@ def test_flux_model_restarts_bitwise(tmp_path):
                                                          *r["probes"]["tip"], *r["probe_density"].values()]])
 
     assert np.array_equal(values(restarted), values(full))
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_error_controlled_run_restarts_to_the_same_steps(tmp_path):
+    """time.error_tol: the checkpoint carries the last rate, so a run stopped mid-way and restarted takes the
+    same Δt sequence (estimates, redone steps) and ends bitwise where the uninterrupted run ends."""
+    from mpi4py import MPI
+
+    from bone_dolfinx import checkpoint
+    from bone_dolfinx.scene import from_dict
+    from bone_dolfinx.stepping import Simulation
+
+    raw = {"mesh": {"shape": "rectangle", "size": [10.0, 1.0], "cells": [10, 2]},
+           "time": {"dt": 0.5, "load_steps": 2, "load_dt_scale": 0.1, "hold_steps": 40, "adaptive": True,
+                    "error_tol": 1e-4, "dt_growth": 2.0},
+           "fix": [{"on": "xmin"}], "load": [{"on": "xmax", "traction": [0.0, -0.05]}],
+           "solver": {"petsc": {"snes_linesearch_type": "basic"}},
+           "output": {"progress": False, "vtx": False, "checkpoint_every": 1}}
+    comm = MPI.COMM_SELF
+
+    def simulate(out, stop_at=None, restart=False):
+        sim = Simulation(from_dict(raw), out, comm)
+        if restart:
+            checkpoint.restore(sim, out)
+        if stop_at is not None:
+            def stop(s):
+                if s.step == stop_at:
+                    raise _Stop
+            sim.observers.append(stop)
+        try:
+            return sim.run()
+        finally:
+            sim.solver.destroy()
+
+    whole = simulate(tmp_path / "whole")
+    with pytest.raises(_Stop):
+        simulate(tmp_path / "cut", stop_at=6)
+    resumed = simulate(tmp_path / "cut", restart=True)
+    assert len(whole["steps"]) > 9 and all(s["error_estimate"] is not None for s in whole["steps"][6:9])
+    assert [s["dt"] for s in resumed["steps"]] == [s["dt"] for s in whole["steps"]]
+    assert [s["error_estimate"] for s in resumed["steps"]] == [s["error_estimate"] for s in whole["steps"]]
+    assert resumed["steps"][-1]["density"] == whole["steps"][-1]["density"]
