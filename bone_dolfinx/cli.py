@@ -11,6 +11,8 @@ from pathlib import Path
 
 from mpi4py import MPI
 
+from bone_dolfinx.presets import PRESETS
+
 
 def _say(msg: str) -> None:
     if MPI.COMM_WORLD.rank == 0:
@@ -27,7 +29,7 @@ def main(argv=None) -> int:
     run.add_argument("--out", help="output directory (default: results/<scene name>)")
     run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                      help="override a scene key (repeatable)")
-    run.add_argument("--preset", choices=("fast", "balanced", "accurate"),
+    run.add_argument("--preset", choices=tuple(PRESETS),
                      help="scale the scene's mesh and time step along the measured front (README, Presets); "
                      "keys given with --set stay as given")
     run.add_argument("-v", "--verbose", action="store_true")
