@@ -38,9 +38,8 @@ def _functions(model) -> dict:
 def save(sim) -> Path:
     """Checkpoint the state after step sim.step into sim.out_dir. Collective."""
     import adios4dolfinx  # first: it makes adios2 load its MPI build, also in a serial run
-    from adios4dolfinx.adios2_helpers import adios2  # the bindings it resolved
-
     import dolfinx.fem as fem
+    from adios4dolfinx.adios2_helpers import adios2  # the bindings it resolved
 
     mode = adios2.Mode
     comm, out = sim.comm, Path(sim.out_dir)

@@ -1,9 +1,10 @@
 """The iterative path (CG + GAMG with the rigid-body near-nullspace, used above solver.lu_threshold) gives
 the LU result and keeps the consistent tangent's quadratic Newton convergence, serially and on 2 ranks."""
 
+from mpi4py import MPI
+
 import numpy as np
 import pytest
-from mpi4py import MPI
 
 from bone_dolfinx.scene import from_dict
 from bone_dolfinx.stepping import run_scene

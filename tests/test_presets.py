@@ -3,8 +3,8 @@ on the homogeneous bar the final density error against the exact history halves 
 (implicit Euler is first order in Δt, and fast/balanced/accurate use Δt × 2 / 1 / 0.5)."""
 
 import pytest
-
 from bars import reference_ode
+
 from bone_dolfinx.scene import from_dict, load_scene
 from bone_dolfinx.stepping import run_scene
 
