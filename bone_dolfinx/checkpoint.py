@@ -31,8 +31,15 @@ class CheckpointError(SceneError):
     """A restart directory without a usable checkpoint (the CLI exits with status 2)."""
 
 
-def _functions(model) -> dict:
+def state_functions(model) -> dict:
+    """What defines a model's state after an accepted step (both models): the unknown u and ρ_n."""
     return {"u": model.u, "rho_n": model.rho_n}
+
+
+def settle(model) -> None:
+    """Rebuild the derived fields (ρ_k; the flux model's collapsed copies and w_n) from state_functions."""
+    model.rho_k.x.array[:] = model.rho_n.x.array
+    model.accept()
 
 
 def save(sim) -> Path:
@@ -48,7 +55,7 @@ def save(sim) -> Path:
     if comm.rank == 0 and tmp.exists():
         shutil.rmtree(tmp)
     comm.barrier()
-    functions = _functions(sim.model)
+    functions = state_functions(sim.model)
     if sim._last_rate is not None:  # time.error_tol: the last hold step's Δρ/Δt, for the next error estimate
         rate = fem.Function(sim.model.rho_n.function_space)
         rate.x.array[: sim._last_rate[0].size] = sim._last_rate[0]
@@ -110,11 +117,10 @@ def restore(sim, directory) -> int:
     bp = directory / meta["checkpoint"]
     if not bp.is_dir():
         raise CheckpointError(f"'{bp}': missing; expected the checkpoint named in {POINTER}")
-    for key, f in _functions(sim.model).items():
+    for key, f in state_functions(sim.model).items():
         adios4dolfinx.read_function(bp, f, time=0.0, name=key)
     m = sim.model
-    m.rho_k.x.array[:] = m.rho_n.x.array
-    m.accept()
+    settle(m)
     if meta.get("rate_dt") is not None:
         rate = fem.Function(m.rho_n.function_space)
         adios4dolfinx.read_function(bp, rate, time=0.0, name="rate")

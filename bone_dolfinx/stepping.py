@@ -219,15 +219,15 @@ class Simulation:
         return self.comm.allreduce(float(local), op=MPI.MAX) * dt / (dt + dt0)
 
     def _snapshot(self):
-        m = self.model
-        funcs = {id(f): f for f in (m.u, m.rho_n, m.rho_k, getattr(m, "w_n", None),
-                                    getattr(m, "nodal_density", None)) if f is not None}
-        return [(f, f.x.array.copy()) for f in funcs.values()], self.t, self.load_factor
+        """The state a checkpoint holds (checkpoint.state_functions), in memory, with t and the load factor."""
+        arrays = [(f, f.x.array.copy()) for f in checkpoint.state_functions(self.model).values()]
+        return arrays, self.t, self.load_factor
 
     def _restore(self, snap) -> None:
         arrays, self.t, self.load_factor = snap
         for f, a in arrays:
             f.x.array[:] = a
+        checkpoint.settle(self.model)
 
     def _controlled(self, t1: float, lf1: float):
         """_advance; with time.error_tol, a hold step whose error estimate exceeds the tolerance is undone and
