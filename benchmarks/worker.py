@@ -10,7 +10,8 @@ Measured (times are wall clock on rank 0 between barriers; PETSc event times are
 - build_s: bone_dolfinx.stepping.Simulation(scene) (mesh, spaces, forms + JIT, matrix/vector, SNES)
 - isolated (`spec["isolated"]`): at the full load from u = 0 (the first Newton iteration of a load step),
   `repeats` times: residual_s = solver.form_residual (includes the local density Newton step the callback
-  runs), jacobian_s = solver.form_jacobian (zero + assemble + MatAssembly), then with that matrix pc_setup_s =
+  runs), jacobian_s = solver.form_jacobian (zero + assemble + MatAssembly, for a fresh preconditioner: also
+  on the tangent action, solver.operator), then with that matrix pc_setup_s =
   ksp.setUp() (MUMPS factorisation / GAMG hierarchy), ksp_solve_s = ksp.solve (PC already set up) and
   resolve_s = a second ksp.solve. linear_solve_s = pc_setup_s + ksp_solve_s is what one Newton iteration pays.
 - run: Simulation.run() with the spec's short schedule: per step Newton and linear iterations and wall
@@ -112,6 +113,11 @@ def _timed(comm, fn) -> float:
     return time.perf_counter() - t
 
 
+def actions(solver) -> int:
+    """Tangent actions so far (solver.operator = "action"; 0 on the assembled tangent)."""
+    return 0 if solver.action is None else solver.action.actions
+
+
 def isolated_timings(sim, repeats: int, comm) -> dict:
     """Residual, Jacobian and linear-solve times at the full load from u = 0 (see the module docstring)."""
 
@@ -125,6 +131,7 @@ def isolated_timings(sim, repeats: int, comm) -> dict:
     s.u.x.petsc_vec.copy(s.x)
     ksp = s.snes.getKSP()
     y = s.b.duplicate()
+    amat = s.A if s.action is None else s.action.mat
 
     def timed(fn):
         return _timed(comm, fn)
@@ -135,8 +142,9 @@ def isolated_timings(sim, repeats: int, comm) -> dict:
         # _F takes one local density step from rho_k: same start each time
         m.rho_k.x.array[:] = m.rho_n.x.array
         rec["residual_s"].append(timed(lambda: s.form_residual(s.snes, s.x, s.b)))
-        rec["jacobian_s"].append(timed(lambda: s.form_jacobian(s.snes, s.x, s.A, s.A)))
-        ksp.setOperators(s.A, s.A)
+        s.reset_preconditioner()  # a fresh one: the matrix is assembled even on the tangent action
+        rec["jacobian_s"].append(timed(lambda: s.form_jacobian(s.snes, s.x, amat, s.A)))
+        ksp.setOperators(amat, s.A)
         ksp.getPC().setReusePreconditioner(False)  # a fresh set-up each time (solver.REUSE_KEY)
         rec["pc_setup_s"].append(timed(ksp.setUp))
         y.set(0.0)
@@ -154,6 +162,7 @@ def isolated_timings(sim, repeats: int, comm) -> dict:
     m.dt.value = sim.scene.time.dt
     m.unknown.x.array[:] = start
     m.rho_k.x.array[:] = m.rho_n.x.array
+    s.reset_preconditioner()
     return rec
 
 
@@ -279,7 +288,8 @@ def run_case(spec: dict) -> dict:
         out["isolated"] = isolated_timings(sim, spec.get("repeats", 2), comm)
     iso_kb = _maxrss_kb()
     sim.solver.reset_preconditioner()  # the run starts with a fresh preconditioner, as it would alone
-    pc0 = (sim.solver.fresh_setups, sim.solver.reused_solves)  # the isolated timings' calls not counted
+    # the isolated timings' calls not counted
+    pc0 = (sim.solver.fresh_setups, sim.solver.reused_solves, actions(sim.solver))
 
     step_times, t_last = [], [None]
 
@@ -328,7 +338,8 @@ def run_case(spec: dict) -> dict:
         "events": ev,
     }
     out["run"]["preconditioner"] = {"fresh_setups": sim.solver.fresh_setups - pc0[0],
-                                    "reused_solves": sim.solver.reused_solves - pc0[1]}
+                                    "reused_solves": sim.solver.reused_solves - pc0[1],
+                                    "tangent_actions": actions(sim.solver) - pc0[2]}
     end_kb, end_rss_kb = _maxrss_kb(), _rss_kb()
     if spec.get("isolated") and spec["kind"] in ("box", "humerus") and not spec.get("flux"):
         # Issue 15: after the run and its peak memory (the limit's own matrix and factors are not counted)

@@ -10,6 +10,7 @@ import dolfinx.la
 import numpy as np
 
 from bone_dolfinx import compat
+from bone_dolfinx.tangent_action import TangentAction
 
 logger = logging.getLogger(__name__)
 
@@ -40,7 +41,7 @@ REUSE_EXTRA = 10
 
 def default_parameters(ndofs: int, linear: str = "auto", lu_threshold: int = 50_000,
                        symmetric: bool = True, blocks: bool = False, reuse: int = REUSE_EXTRA,
-                       predictor: bool = True) -> dict:
+                       predictor: bool = True, case_blocks: int = 0) -> dict:
     """SNES newtonls; MUMPS LU below `lu_threshold` global dofs, CG + GAMG (rigid-body near-nullspace) above.
     `blocks` (the coupled (u, ρ) Jacobian of the nodal density, nonsymmetric): GMRES with a multiplicative
     fieldsplit, GAMG with the rigid-body modes on the displacement block and GAMG on the density block
@@ -49,7 +50,10 @@ def default_parameters(ndofs: int, linear: str = "auto", lu_threshold: int = 50_
     only without blocks: `reuse` > 0, the preconditioner is reused while it works (REUSE_KEY), and with LU
     the Krylov method is then GMRES to ksp_rtol 1e-10 preconditioned by the (possibly older) factorisation,
     so the Newton direction stays the exact one (one GMRES iteration with fresh factors); `predictor`, each
-    step starts from the safeguarded extrapolation (PREDICTOR_KEY, stepping/predictor.py)."""
+    step starts from the safeguarded extrapolation (PREDICTOR_KEY, stepping/predictor.py). `case_blocks` = K
+    load cases (with LU and reuse): block Jacobi over the cases (an additive fieldsplit, MUMPS per case) with
+    GMRES on the exact tangent action (solver.operator = "auto"; docs/benchmarks.md, "The tangent as an
+    operator")."""
     reuse = 0 if blocks else reuse
     opts = {
         "snes_type": "newtonls",
@@ -66,6 +70,11 @@ def default_parameters(ndofs: int, linear: str = "auto", lu_threshold: int = 50_
         if reuse > 0:
             opts |= {"ksp_type": "gmres", "ksp_rtol": 1e-10, "ksp_max_it": 60, "ksp_gmres_restart": 60,
                      REUSE_KEY: reuse}
+            if case_blocks > 1:
+                opts |= {"pc_type": "fieldsplit", "pc_fieldsplit_type": "additive"}
+                for i in range(case_blocks):
+                    opts |= {f"fieldsplit_case{i}_ksp_type": "preonly", f"fieldsplit_case{i}_pc_type": "lu",
+                             f"fieldsplit_case{i}_pc_factor_mat_solver_type": "mumps"}
     elif blocks:
         opts |= {"ksp_type": "gmres", "ksp_rtol": 1e-10, "ksp_max_it": 1000, "ksp_gmres_restart": 200,
                  "pc_type": "fieldsplit", "pc_fieldsplit_type": "multiplicative"}
@@ -121,11 +130,13 @@ class NewtonSolver:
     STAGNATION_RTOL = 1e-9
 
     def __init__(self, F, J, u, bcs, before_residual=None, options=None, near_nullspace=None, load=None,
-                 fields=None, bounds=None):
+                 fields=None, bounds=None, action: bool = False):
         """`load`: the external-force linear form (at the current load factor): its norm is the force scale
         the relative tolerances refer to, so that they mean the same in any units and at any stiffness.
         `fields`: [(name, PETSc IS of global rows, near-nullspace or None)] for a fieldsplit preconditioner.
-        `bounds`: (lower, upper) PETSc Vecs for a variational-inequality SNES (snes_type vinewtonrsls)."""
+        `bounds`: (lower, upper) PETSc Vecs for a variational-inequality SNES (snes_type vinewtonrsls).
+        `action`: the Krylov method applies J as an operator (tangent_action.py) and J is assembled only for
+        a fresh preconditioner (solver.operator = "action")."""
         self.fields = fields or []
         self.bounds = bounds
         self.F_form, self.J_form = fem.form(F), fem.form(J)
@@ -134,6 +145,7 @@ class NewtonSolver:
         self.u, self.bcs = u, bcs
         self.before_residual = before_residual
         self.A = dolfinx.fem.petsc.create_matrix(self.J_form)
+        self.action = TangentAction(J, u, bcs) if action else None
         if near_nullspace is not None:
             self.A.setNearNullSpace(near_nullspace)
         self.residual_norms: list[float] = []
@@ -148,7 +160,7 @@ class NewtonSolver:
         snes = PETSc.SNES().create(self.u.function_space.mesh.comm)
         snes.setOptionsPrefix(PREFIX)
         snes.setFunction(self.form_residual, self.b)
-        snes.setJacobian(self.form_jacobian, self.A)
+        snes.setJacobian(self.form_jacobian, self.A if self.action is None else self.action.mat, self.A)
         snes.setMonitor(lambda _snes, _it, norm: self.residual_norms.append(float(norm)))
         snes.setConvergenceTest(self._converged)
         self.snes = snes
@@ -269,13 +281,15 @@ class NewtonSolver:
         dolfinx.fem.petsc.set_bc(b, self.bcs, x, -1.0)
 
     def form_jacobian(self, snes, x, A, P):
-        """The SNES Jacobian callback: A = J(x) with the BCs; then whether the next linear solve reuses the
-        preconditioner."""
+        """The SNES Jacobian callback: whether the next linear solve reuses the preconditioner; P = J(x) with
+        the BCs (A is P, or the tangent action, which reads the state just copied in: then P is assembled
+        only for a fresh preconditioner)."""
         self._copy_in(x)
-        A.zeroEntries()
-        dolfinx.fem.petsc.assemble_matrix(A, self.J_form, bcs=self.bcs)
-        A.assemble()
-        self._choose_preconditioner()
+        fresh = self._choose_preconditioner()
+        if self.action is None or fresh:
+            P.zeroEntries()
+            dolfinx.fem.petsc.assemble_matrix(P, self.J_form, bcs=self.bcs)
+            P.assemble()
 
     # --- preconditioner reuse (REUSE_KEY) -------------------------------------------------------------------
     def reset_preconditioner(self) -> None:
@@ -288,14 +302,15 @@ class NewtonSolver:
     def _choose_preconditioner(self) -> None:
         """Once per Newton iteration, after the previous linear solve (if any): reuse the preconditioner
         unless that solve failed or took more than reuse_extra Krylov iterations beyond the last fresh one's.
-        Deterministic (iteration counts, not timings), so a run repeats exactly."""
+        Deterministic (iteration counts, not timings), so a run repeats exactly. Returns whether it is
+        fresh."""
         if not self.reuse_extra:
-            return
+            return True
         ksp = self.snes.getKSP()
         if self._fresh_only:  # the retry after a stale preconditioner failed: fresh every iteration
             compat.set_lag_preconditioner(self.snes, -2)
             self.fresh_setups += 1
-            return
+            return True
         if self._solved_since:  # a linear solve ran since the last call
             its, ok = ksp.getIterationNumber(), ksp.getConvergedReason() > 0
             if self._last_fresh:
@@ -311,6 +326,7 @@ class NewtonSolver:
         # SNESComputeJacobian sets the KSP's reuse flag after this callback from its lag: -2 = rebuild once,
         # -1 = reuse
         compat.set_lag_preconditioner(self.snes, -2 if fresh else -1)
+        return fresh
 
     def solve(self, fresh: bool = False) -> tuple[bool, int, str]:
         """Newton from the current u. Returns (converged, iterations, PETSc reason name). `fresh`: a fresh
@@ -354,6 +370,8 @@ class NewtonSolver:
         return self.snes.getLinearSolveIterations()
 
     def destroy(self):
+        if self.action is not None:
+            self.action.close()
         self.snes.destroy()
         self.A.destroy()
         self.b.destroy()

@@ -165,6 +165,16 @@ class CaseModel(QuadratureModel):
     def near_nullspace(self):
         return case_rigid_body_modes(self.V, self.K, self.dim)
 
+    def field_splits(self):
+        """[(case name, IS of its owned global rows, None)]: one block per case, for a block-Jacobi
+        (additive fieldsplit) preconditioner that leaves the cases' coupling through ρ to the Krylov method
+        (solver.default_parameters with cases > 1)."""
+        imap, bs, d = self.V.dofmap.index_map, self.V.dofmap.index_map_bs, self.dim
+        nodes = np.arange(imap.local_range[0], imap.local_range[1], dtype=np.int64)[:, None] * bs
+        return [(f"case{i}", PETSc.IS().createGeneral((nodes + i * d + np.arange(d)).ravel()
+                                                      .astype(PETSc.IntType), comm=self.comm), None)
+                for i in range(self.K)]
+
     def case_mechanics(self, i: int):
         """(u_i, F_i, P_i) of case i in UFL at the current state (P_i = (ρ/ρ*)^n ∂ψ_neo/∂F_i), for the
         metrics (torsion per case), as QuadratureModel's displacement, F and P."""

@@ -224,6 +224,10 @@ class Solver:
     # scheme of Weinans et al. 1992 and most remodelling codes; no local solve; quadrature density only)
     coupling: str = key("monolithic", str, ("monolithic", "staggered", "explicit"))
     max_cuts: int = key(4, int)
+    # How the Krylov method applies the tangent: "assembled" (the matrix, assembled every Newton iteration),
+    # "action" (one vector assembly of ufl.action(J, x) per Krylov iteration; the matrix only for a fresh
+    # preconditioner: tangent_action.py), "auto" (action where measured faster: docs/benchmarks.md)
+    operator: str = key("auto", str, ("auto", "assembled", "action"))
     petsc: dict = key({}, dict)  # extra PETSc options (the prefix is added)
 
 

@@ -16,7 +16,7 @@ from bone_dolfinx.loading import describe
 from bone_dolfinx.models import build_model
 from bone_dolfinx.models.base import owned_size
 from bone_dolfinx.probes import PointProbe
-from bone_dolfinx.solver import NewtonSolver, default_parameters, global_size
+from bone_dolfinx.solver import REUSE_KEY, NewtonSolver, default_parameters, global_size
 from bone_dolfinx.stepping.controller import StepController
 from bone_dolfinx.stepping.observers import Checkpoints, Output, Progress, as_observer
 from bone_dolfinx.stepping.stepper import ModelStepper
@@ -42,8 +42,11 @@ def build_solver(model, sol) -> tuple[NewtonSolver, int]:
     top, the rigid-body near-nullspace for GAMG on a symmetric (elasticity) Jacobian, the u/ρ blocks of the
     nodal model for its fieldsplit."""
     ndofs = global_size(model.unknown.function_space)
+    # K load cases in 3-D: block Jacobi over the cases on the tangent action (measured faster there; on the
+    # 2-D femur the cheap assembly and the stronger coupling make it slower: docs/benchmarks.md)
+    case_blocks = getattr(model, "K", 1) if model.dim == 3 and sol.operator == "auto" else 0
     options = default_parameters(ndofs, sol.linear, sol.lu_threshold, symmetric=model.symmetric,
-                                 blocks=model.blocks) | sol.petsc
+                                 blocks=model.blocks, case_blocks=case_blocks) | sol.petsc
     bounds = model.variable_bounds()
     if bounds is not None:  # the reduced-space VI Newton solves on the inactive set: no fixed field split
         # No forced iteration: with every density at an active bound the reduced residual is 0 and there is
@@ -54,18 +57,36 @@ def build_solver(model, sol) -> tuple[NewtonSolver, int]:
             options = {k: v for k, v in options.items() if not k.startswith(("pc_", "fieldsplit_"))} \
                 | {"pc_type": "ilu" if model.comm.size == 1 else "bjacobi"}
         options |= sol.petsc
+    action = use_action(sol.operator, options, bounds is not None,
+                        auto=case_blocks > 1 and options.get("pc_type") == "fieldsplit")
     fields = model.field_splits() if options.get("pc_type") == "fieldsplit" else None
     nullspace = model.near_nullspace() if options.get("pc_type") == "gamg" and model.symmetric else None
     try:
         solver = NewtonSolver(model.residual, model.jacobian, model.unknown, model.bcs,
                               before_residual=model.before_residual, options=options,
                               near_nullspace=nullspace,
-                              load=model.external, fields=fields, bounds=bounds)
+                              load=model.external, fields=fields, bounds=bounds, action=action)
     except PETSc.Error as e:  # an option PETSc does not know a value of (e.g. snes_type = "newtn")
         raise SceneError(f"'solver.petsc' = {shown(sol.petsc)}: PETSc refused these options (PETSc error "
                          f"{e.ierr}); expected values PETSc's SNES, KSP and PC accept") from None
     solver.set_tolerances(sol.rtol, sol.atol, sol.max_it)
     return solver, ndofs
+
+
+def use_action(operator: str, options: dict, bounds: bool, auto: bool) -> bool:
+    """Whether the Krylov method applies the tangent as an operator (solver.operator, tangent_action.py);
+    `auto`: the choice of "auto" (where it measured faster: docs/benchmarks.md, "The tangent as an
+    operator")."""
+    krylov = options.get("ksp_type", "gmres") != "preonly"
+    if operator == "auto":
+        return auto and krylov and not bounds and int(options.get(REUSE_KEY, 0)) > 0
+    if operator == "action" and not krylov:
+        raise SceneError("'solver.operator' = \"action\": needs a Krylov method, but solver.petsc.ksp_type = "
+                         "\"preonly\"; expected \"assembled\" or \"auto\"")
+    if operator == "action" and bounds:
+        raise SceneError("'solver.operator' = \"action\": not with bounded densities (a VI Newton on the "
+                         "inactive set); expected \"assembled\" or \"auto\"")
+    return operator == "action"
 
 
 def build_probe(mesh, probes) -> PointProbe | None:
