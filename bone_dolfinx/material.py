@@ -88,3 +88,11 @@ class NeoHooke:
         ln_J = delta - phi
         return self.lmbda / 2 * ln_J**2 + self.mu / 2 * (
             ufl.inner(H, H) + 2 * _trace_minus_delta(H) + 2 * phi)
+
+    def energy_of_F(self, F):
+        """The textbook ψ_neo(F) (make F a ufl.variable). Its value cancels at small strain, its second
+        derivative (the tangent: λ F⁻ᵀ⊗F⁻ᵀ + (μ − λ ln J) F⁻ᵀ⊠F⁻¹ + μ I⊠I) does not and costs less to assemble
+        than that of energy(H): only the tangent uses it (models/tangent.py)."""
+        d = F.ufl_shape[0]
+        ln_J = ufl.ln(ufl.det(F))
+        return self.lmbda / 2 * ln_J**2 + self.mu / 2 * (ufl.inner(F, F) - d - 2 * ln_J)

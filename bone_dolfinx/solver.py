@@ -370,6 +370,7 @@ class NewtonSolver:
         return self.snes.getLinearSolveIterations()
 
     def destroy(self):
+        self._clear_pending()  # fieldsplit options of a solver that never solved: not for the next one
         if self.action is not None:
             self.action.close()
         self.snes.destroy()

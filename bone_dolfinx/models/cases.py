@@ -31,6 +31,7 @@ from bone_dolfinx.loading import boundary_loads, external_work
 from bone_dolfinx.material import NeoHooke, jacobian_minus_one, plate_lame
 from bone_dolfinx.models.base import ModelBase
 from bone_dolfinx.models.quadrature import QuadratureModel
+from bone_dolfinx.models.tangent import TangentCase, consistent_tangent
 from bone_dolfinx.output import CellAverage
 from bone_dolfinx.solver import rigid_body_modes
 
@@ -86,8 +87,8 @@ class CaseModel(QuadratureModel):
         if scene.density.reference_case is not None:  # site-specific homeostasis: ψ*(X), filled in _finish
             self.psi_star = self.law.stimulus = fem.Function(self.Q, name="homeostatic_stimulus")
         H = [ufl.variable(_block_gradient(self.w, i, d)) for i in range(K)]
-        neo = NeoHooke(self.lmbda, self.mu)
-        self.psi_cases = [neo.energy(h) for h in H]
+        neo = self.neo = NeoHooke(self.lmbda, self.mu)
+        self.psi_cases = [ufl.variable(neo.energy(h)) for h in H]  # variables: the tangent takes ∂ρ/∂ψ_i
         self.psi_neo = case_stimulus(self.psi_cases, self.weights, self.p)  # what the density law sees
         self.rho = self._local_step()
         self._P_cases = [ufl.diff(s, h) for s, h in zip(self.psi_cases, H, strict=True)]
@@ -144,10 +145,13 @@ class CaseModel(QuadratureModel):
         staggered = sol.coupling == "staggered"
         self.residual = residual(self.rho_k if staggered else self.rho)
         dw = ufl.TrialFunction(self.V)
-        if staggered or sol.tangent == "consistent":
-            self.jacobian = ufl.derivative(self.residual, self.w, dw)  # dρ/dF_i of every case
-        else:
-            self.jacobian = ufl.derivative(residual(self.rho_k), self.w, dw)
+        tangent = [TangentCase(w, ufl.variable(ufl.Identity(d) + _block_gradient(self.w, i, d)), P, psi,
+                               _block_gradient(v, i, d), _block_gradient(dw, i, d))
+                   for i, (w, P, psi) in enumerate(zip(self.weights, self._P_cases, self.psi_cases,
+                                                       strict=True))]
+        coupled = not staggered and sol.tangent == "consistent"  # dρ/dF_i of every case
+        self.jacobian = consistent_tangent(self.law, self.neo, self.rho if coupled else self.rho_k, tangent,
+                                           self.w, dw, self.Q, self.dx, coupled=coupled, rest=-self.external)
 
     def _case_bcs(self) -> list:
         """Each case's fixes (the top-level [[fix]] first, then its [[load_case.fix]]) on its components."""

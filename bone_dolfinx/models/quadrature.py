@@ -22,6 +22,7 @@ from bone_dolfinx.image import ImageDensity
 from bone_dolfinx.initial import quadrature_density
 from bone_dolfinx.material import NeoHooke, displacement_gradient, jacobian_minus_one, plate_lame
 from bone_dolfinx.models.base import ModelBase, owned_size, test_gradient
+from bone_dolfinx.models.tangent import TangentCase, consistent_tangent
 from bone_dolfinx.output import CellAverage
 from bone_dolfinx.scene.schema import Image, Regions, ValuesFile
 from bone_dolfinx.solver import rigid_body_modes
@@ -49,7 +50,8 @@ class QuadratureModel(ModelBase):
         # H
         # and ψ_neo written in H (material.py: no cancellation at small strains).
         H = ufl.variable(displacement_gradient(self.u, d))
-        self.psi_neo = NeoHooke(self.lmbda, self.mu).energy(H)
+        self.neo = NeoHooke(self.lmbda, self.mu)
+        self.psi_neo = ufl.variable(self.neo.energy(H))  # a variable: the tangent takes ∂ρ/∂ψ_neo
         self.shell = CorticalShell(geometry, scene.density.cortical) if scene.density.cortical else None
         self.rho = self._local_step()
         if self.shell is not None:  # density.cortical: ρ = ρ_n in a frozen shell (its tangent: zero)
@@ -95,10 +97,15 @@ class QuadratureModel(ModelBase):
         staggered = sol.coupling != "monolithic"
         self.residual = residual(self.rho_k if staggered else self.rho)
         du = ufl.TrialFunction(self.V)
-        if staggered or sol.tangent == "consistent":
-            self.jacobian = ufl.derivative(self.residual, self.u, du)  # contains dρ/dF (eq. 4)
-        else:  # density frozen at ρ_k: the inconsistent tangent, kept to show what consistency buys
-            self.jacobian = ufl.derivative(residual(self.rho_k), self.u, du)
+        d = self.dim
+        case = TangentCase(1.0, ufl.variable(ufl.Identity(d) + displacement_gradient(self.u, d)), self._P_neo,
+                           self.psi_neo, gv, test_gradient(du, d))
+        # the consistent tangent contains dρ/dF (eq. 4); "frozen": ρ fixed at ρ_k, the inconsistent tangent
+        # kept to show what consistency buys; staggered: ρ = ρ_k is a coefficient
+        coupled = not staggered and sol.tangent == "consistent"
+        self.jacobian = consistent_tangent(self.law, self.neo, self.rho if coupled else self.rho_k, [case],
+                                           self.u, du, self.Q, self.dx, coupled=coupled,
+                                           rest=springs - external)
 
     def near_nullspace(self):
         return rigid_body_modes(self.V) if self.dim > 1 else None
