@@ -29,11 +29,12 @@ _GAMG = {
 }
 
 
-#: Not a PETSc option (NewtonSolver takes it out): reuse the preconditioner (MUMPS factors, GAMG hierarchy)
-#: across Newton iterations and steps until a linear solve needs more than this many Krylov iterations beyond
-#: those of the last fresh one; then the next Jacobian gets a fresh preconditioner. 0: a fresh one every time.
+#: Internal, not a PETSc option (NewtonSolver takes it out; the scene's solver.reuse_preconditioner): reuse
+#: the preconditioner (MUMPS factors, GAMG hierarchy) across Newton iterations and steps until a linear solve
+#: needs more than this many Krylov iterations beyond those of the last fresh one; then the next Jacobian gets
+#: a fresh preconditioner. 0: a fresh one every time.
 REUSE_KEY = "reuse_preconditioner"
-#: Not a PETSc option either: start each step from a safeguarded extrapolation (stepping/predictor.py).
+#: Internal too (solver.predictor): start each step from a safeguarded extrapolation (stepping/predictor.py).
 PREDICTOR_KEY = "predictor"
 #: Measured on the humerus and the box (docs/benchmarks.md, "Issue 15: toward the limit").
 REUSE_EXTRA = 10

@@ -16,7 +16,7 @@ from bone_dolfinx.stepping import Simulation
 RTOL = 1e-10
 
 
-def cantilever(linear, petsc=None, load_steps=3, hold_steps=5):
+def cantilever(linear, petsc=None, load_steps=3, hold_steps=5, **solver):
     return from_dict({
         "name": f"cantilever_{linear}",
         "mesh": {"shape": "box", "size": [10.0, 1.0, 1.0], "cells": [20, 2, 2]},
@@ -25,7 +25,7 @@ def cantilever(linear, petsc=None, load_steps=3, hold_steps=5):
         "load": [{"on": "xmax", "traction": [0.0, -0.05, 0.0]}],
         "probe": [{"name": "tip", "point": [10.0, 0.5, 0.5]}],
         "solver": {"linear": linear, "rtol": RTOL,
-                   "petsc": {"snes_linesearch_type": "basic"} | (petsc or {})},
+                   "petsc": {"snes_linesearch_type": "basic"} | (petsc or {})} | solver,
         "output": {"progress": False},
     })
 
@@ -68,7 +68,7 @@ def converged_everywhere(summary) -> None:
 @pytest.mark.mpi
 @pytest.mark.parametrize("linear", ["lu", "gamg"])
 def test_reused_preconditioner_gives_the_fresh_result(linear):
-    fresh, rho_f, st_f = run(cantilever(linear, {"reuse_preconditioner": 0}))
+    fresh, rho_f, st_f = run(cantilever(linear, reuse_preconditioner=0))
     reused, rho_r, st_r = run(cantilever(linear))
     its = [[s["newton_iterations"] for s in r["steps"]] for r in (fresh, reused)]
     assert its[0] == its[1]
@@ -84,8 +84,8 @@ def test_reused_preconditioner_gives_the_fresh_result(linear):
 def test_a_failing_reused_preconditioner_is_retried_fresh():
     """ksp_max_it = 3: fresh MUMPS factors solve in one GMRES iteration, stale ones need more, so reused
     solves fail; each such try is repeated with fresh factors, with no step cut and the fresh result."""
-    fresh, rho_f, _ = run(cantilever("lu", {"reuse_preconditioner": 0}))
-    retried, rho_r, st = run(cantilever("lu", {"ksp_max_it": 3, "reuse_preconditioner": 1}))
+    fresh, rho_f, _ = run(cantilever("lu", reuse_preconditioner=0))
+    retried, rho_r, st = run(cantilever("lu", {"ksp_max_it": 3}, reuse_preconditioner=1))
     assert retried["status"] == "completed"
     assert sum(s["cuts"] for s in retried["steps"]) == 0
     assert st["reused"] > 0  # reuse was tried (and failed: the retry)
@@ -95,7 +95,7 @@ def test_a_failing_reused_preconditioner_is_retried_fresh():
 
 @pytest.mark.mpi
 def test_predictor_keeps_the_result_and_never_raises_the_first_residual():
-    base, rho_b, _ = run(cantilever("lu", {"predictor": False}))
+    base, rho_b, _ = run(cantilever("lu", predictor=False))
     pred, rho_p, st = run(cantilever("lu"))  # on by default
     assert st["kept"] > 0
     assert rel_diff(rho_b, rho_p) < 1e-8

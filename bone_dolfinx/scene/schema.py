@@ -228,6 +228,10 @@ class Solver:
     # "action" (one vector assembly of ufl.action(J, x) per Krylov iteration; the matrix only for a fresh
     # preconditioner: tangent_action.py), "auto" (action where measured faster: docs/benchmarks.md)
     operator: str = key("auto", str, ("auto", "assembled", "action"))
+    # Reuse the preconditioner (MUMPS factors, GAMG hierarchy) across Newton iterations and steps until a
+    # solve needs this many Krylov iterations more than the last fresh one; 0: fresh at every iteration
+    reuse_preconditioner: int = key(10, int)
+    predictor: bool = key(True, bool)  # start each step from the safeguarded extrapolation (predictor.py)
     petsc: dict = key({}, dict)  # extra PETSc options (the prefix is added)
 
 

@@ -269,7 +269,10 @@ def build_solver(raw) -> Solver:
         _positive(sol, k, "solver")
     _positive(sol, "atol", "solver", strict=False)
     _positive(sol, "max_cuts", "solver", strict=False)
+    _positive(sol, "reuse_preconditioner", "solver", strict=False)
     for k, v in sol.petsc.items():
+        if k in ("reuse_preconditioner", "predictor"):  # where they lived before they were typed keys
+            raise SceneError(f"'solver.petsc.{k}': not a PETSc option; expected 'solver.{k}'")
         if not (isinstance(k, str) and PETSC_NAME.fullmatch(k)):
             raise SceneError(f"'solver.petsc.{shown_key(k)}': expected a PETSc option name (letters, digits "
                              "and _, without the leading '-')")

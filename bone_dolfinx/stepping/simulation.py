@@ -46,7 +46,8 @@ def build_solver(model, sol) -> tuple[NewtonSolver, int]:
     # 2-D femur the cheap assembly and the stronger coupling make it slower: docs/benchmarks.md)
     case_blocks = getattr(model, "K", 1) if model.dim == 3 and sol.operator == "auto" else 0
     options = default_parameters(ndofs, sol.linear, sol.lu_threshold, symmetric=model.symmetric,
-                                 blocks=model.blocks, case_blocks=case_blocks) | sol.petsc
+                                 blocks=model.blocks, case_blocks=case_blocks,
+                                 reuse=sol.reuse_preconditioner, predictor=sol.predictor) | sol.petsc
     bounds = model.variable_bounds()
     if bounds is not None:  # the reduced-space VI Newton solves on the inactive set: no fixed field split
         # No forced iteration: with every density at an active bound the reduced residual is 0 and there is
