@@ -31,7 +31,6 @@ def stages(n: int, hold: int) -> dict:
     def mark(stage: str) -> None:
         out.append({"stage": stage, "rss_mb": _status("VmRSS"), "hwm_mb": _status("VmHWM")})
 
-    mark("interpreter + dolfinx + PETSc")
     from mpi4py import MPI
 
     from benchmarks.worker import box_scene
@@ -39,6 +38,7 @@ def stages(n: int, hold: int) -> dict:
     from bone_dolfinx.models import build_model
     from bone_dolfinx.stepping.simulation import Parts, Simulation, build_solver
 
+    mark("interpreter + dolfinx + PETSc")
     scene = box_scene({"n": n, "linear": "gamg", "load_steps": 1, "hold_steps": hold})
     geometry = build_geometry(scene.mesh, MPI.COMM_WORLD)
     mark("mesh (create_box, facets, tags)")
