@@ -300,7 +300,7 @@ class NewtonSolver:
         if not hasattr(self, "reused_solves"):  # totals of the solver's life (benchmarks report them)
             self.fresh_setups = self.reused_solves = 0
 
-    def _choose_preconditioner(self) -> None:
+    def _choose_preconditioner(self) -> bool:
         """Once per Newton iteration, after the previous linear solve (if any): reuse the preconditioner
         unless that solve failed or took more than reuse_extra Krylov iterations beyond the last fresh one's.
         Deterministic (iteration counts, not timings), so a run repeats exactly. Returns whether it is

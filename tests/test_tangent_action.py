@@ -50,7 +50,7 @@ def test_action_equals_the_assembled_tangent(cases):
         m.unknown.x.array[:] = (1e-2 * np.sin(x[:, 0:1] + comp) * (1 + x[:, 1:2] * x[:, 2:3])).ravel()
         s.u.x.petsc_vec.copy(s.x)
         s.form_residual(s.snes, s.x, s.b)
-        s._fresh_next = True
+        s.reset_preconditioner()  # a fresh preconditioner: the matrix is assembled
         s.form_jacobian(s.snes, s.x, s.action.mat, s.A)
         d = s.x.duplicate()
         d.setArray(np.cos(3.0 * np.arange(d.getLocalSize()) + d.getOwnershipRange()[0]))
