@@ -85,10 +85,12 @@ def default_parameters(ndofs: int, linear: str = "auto", lu_threshold: int = 50_
     else:
         opts |= {
             "ksp_type": "cg" if symmetric else "gmres",
-            "ksp_rtol": 1e-10,
+            # 1e-8: the Newton direction to 1e-8 of ||F_k||, so the next residual is ~1e-8 ||F_k|| +
+            # O(||F_k||²) and Newton reaches its 1e-10 of the load in as many iterations as with 1e-10
+            # (the 300k humerus 21, the physiological box 43 Newton iterations either way, the density
+            # 2e-14 apart, 16–21 % fewer CG iterations: docs/benchmarks.md)
+            "ksp_rtol": 1e-8,
             "ksp_max_it": 500,
-            # ksp_rtol stays tight so the Newton direction, and with it the quadratic convergence, is the
-            # exact one.
         } | _GAMG | ({REUSE_KEY: reuse} if reuse > 0 else {})
     return opts
 
