@@ -218,6 +218,15 @@ def numbers(d, prefix=""):
     return out
 
 
+def assert_pairs_close(report: dict) -> None:
+    """Every (distributed, serial) pair of a report equal: strings exactly, numbers to 1e-8 (atol 1e-9)."""
+    for key, (a, b) in report.items():
+        if isinstance(a, str):
+            assert a == b, key
+        else:
+            np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-9, err_msg=key)
+
+
 @pytest.mark.mpi
 def test_metrics_do_not_depend_on_the_number_of_ranks():
     overrides = ["time.load_steps=3", "time.hold_steps=3"]
@@ -234,11 +243,7 @@ def test_metrics_do_not_depend_on_the_number_of_ranks():
                                        np.asarray(summary["steps"][-1]["mass"] / summary["volume"] - 1.0))
         report["n_slices"] = (np.asarray(len(world["mass"]["slab_formed"])), np.asarray(22))
     report = COMM.bcast(report, root=0)
-    for key, (a, b) in report.items():
-        if isinstance(a, str):
-            assert a == b, key
-        else:
-            np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-9, err_msg=key)
+    assert_pairs_close(report)
     assert report["mass.formed"][0] > 1e-3 and report["mass.resorbed"][0] < 0  # the density really moved
     assert report["torsion.energy_share"][0] > 0.05
 

@@ -94,7 +94,7 @@ def test_one_load_case_gives_the_single_load_torsion():
 @pytest.mark.mpi
 def test_serve_metrics_do_not_depend_on_the_number_of_ranks():
     """The serve's metrics.json numbers (per case and combined) on all ranks = on one."""
-    from test_humerus import numbers
+    from test_humerus import assert_pairs_close, numbers
 
     sets = ["mesh.mesh_size=14", "time.load_steps=1", "time.hold_steps=1", *QUIET]
 
@@ -115,9 +115,5 @@ def test_serve_metrics_do_not_depend_on_the_number_of_ranks():
         assert sorted(a) == sorted(b) and any(k.startswith("load_cases.phaseIII.torsion.") for k in a)
         report = {k: (a[k], b[k]) for k in a}
     report = comm.bcast(report, root=0)
-    for key, (a, b) in report.items():
-        if isinstance(a, str):
-            assert a == b, key
-        else:
-            np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-9, err_msg=key)
+    assert_pairs_close(report)
     assert report["torsion.energy_share"][0] > 0.05 and report["mass.formed"][0] > 1e-3
