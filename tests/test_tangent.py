@@ -64,24 +64,24 @@ def _deform(sim):
 def test_the_written_out_tangent_is_the_derivative_of_the_residual(name):
     sim = Simulation(from_dict(SCENES[name]))
     m, s = sim.model, sim.solver
+    matrices = []
     try:
         _deform(sim)
         trial = ufl.TrialFunction(m.unknown.function_space)
         reference = fem.form(ufl.derivative(m.residual, m.unknown, trial))
-        matrices = []
         for form in (s.J_form, reference):
             A = dolfinx.fem.petsc.assemble_matrix(form, bcs=m.bcs)
             A.assemble()
             matrices.append(A)
         written, derived = matrices
-        coupling_seen = derived.norm()
+        scale = derived.norm()
         derived.axpy(-1.0, written)
         assert written.norm() > 0.1
         if name in ("frozen tangent",):  # the inconsistent one differs from the derivative by dρ/dF
-            assert derived.norm() > 1e-3 * coupling_seen
+            assert derived.norm() > 1e-3 * scale
         else:
-            assert derived.norm() <= 1e-12 * coupling_seen, (name, derived.norm(), coupling_seen)
+            assert derived.norm() <= 1e-12 * scale, (name, derived.norm(), scale)
+    finally:
         for A in matrices:
             A.destroy()
-    finally:
         s.destroy()

@@ -97,9 +97,8 @@ class QuadratureModel(ModelBase):
         staggered = sol.coupling != "monolithic"
         self.residual = residual(self.rho_k if staggered else self.rho)
         du = ufl.TrialFunction(self.V)
-        d = self.dim
-        case = TangentCase(1.0, ufl.variable(ufl.Identity(d) + displacement_gradient(self.u, d)), self._P_neo,
-                           self.psi_neo, gv, test_gradient(du, d))
+        case = TangentCase(1.0, ufl.variable(self.F), self._P_neo, self.psi_neo, gv,
+                           test_gradient(du, self.dim))
         # the consistent tangent contains dρ/dF (eq. 4); "frozen": ρ fixed at ρ_k, the inconsistent tangent
         # kept to show what consistency buys; staggered: ρ = ρ_k is a coefficient
         coupled = not staggered and sol.tangent == "consistent"

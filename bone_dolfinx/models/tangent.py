@@ -16,19 +16,25 @@ the 49 521-DOF humerus 0.21 s instead of 0.35 s, a 86k-DOF box 0.54 s instead of
 agree to 2e-16 relative (tests/test_tangent.py: against ufl.derivative of the residual).
 """
 
+from dataclasses import dataclass
+
 import ufl
 
 __all__ = ["TangentCase", "consistent_tangent"]
 
 
+@dataclass(frozen=True)
 class TangentCase:
     """One displacement field's part of the tangent: its weight w_i, F_i (a ufl.variable), its stress P_i,
     its energy ψ_i (the ufl.variable the local step sees) and the gradients of the test and trial functions.
     """
 
-    def __init__(self, weight, F, P, psi, test_gradient, trial_gradient):
-        self.weight, self.F, self.P, self.psi = weight, F, P, psi
-        self.test_gradient, self.trial_gradient = test_gradient, trial_gradient
+    weight: object
+    F: object
+    P: object
+    psi: object
+    test_gradient: object
+    trial_gradient: object
 
 
 def consistent_tangent(law, neo, rho, cases, unknown, trial, Q, dx, coupled: bool = True, rest=None):
