@@ -6,6 +6,10 @@ BONE_DOLFINX_ENV=next: Debian sid's, 0.11 when this was written).
 """
 
 import dolfinx
+from ufl.algorithms.apply_algebra_lowering import apply_algebra_lowering
+from ufl.algorithms.apply_derivatives import apply_derivatives
+from ufl.corealg.map_dag import map_expr_dag
+from ufl.corealg.multifunction import MultiFunction
 
 _VERSION = tuple(int(p) for p in dolfinx.__version__.split(".")[:2])
 _V010 = _VERSION >= (0, 10)
@@ -18,6 +22,34 @@ def interpolation_points(V):
     """
     pts = V.element.interpolation_points
     return pts() if callable(pts) else pts
+
+
+def expression(e, points):
+    """``fem.Expression(e, points)`` with e's ``ufl.variable`` labels gone, so that its JIT cache key is the
+    same in every process that builds the same expression.
+
+    FFCx 0.9 (dolfinx 0.9, Debian 13) and 0.11 (dolfinx 0.11, Debian sid) renumber an expression's
+    coefficients, constants and meshes for its signature but not its labels: a ``ufl.Label`` enters with its
+    process-global count, so an expression built after a different number of ``ufl.variable`` calls (another
+    scene in the same test process, another law) was compiled again — 1412 expression modules for one run of
+    the test suite. A form's signature renumbers labels (``ufl.Form.terminal_numbering``) and needs nothing.
+    The derivatives are applied first (what FFCx does with the expression anyway), then the variables are
+    replaced by what they stand for, on the expression's DAG (UFL's own strip_variables walks it as a tree:
+    exponential in the local Newton step's nesting).
+    """
+    import dolfinx.fem as fem
+
+    lowered = apply_derivatives(apply_algebra_lowering(e))
+    return fem.Expression(map_expr_dag(_VariableStripper(), lowered), points)
+
+
+class _VariableStripper(MultiFunction):
+    """Every ufl.Variable replaced by its expression (a map over the DAG: each node once)."""
+
+    expr = MultiFunction.reuse_if_untouched
+
+    def variable(self, o, value, label):
+        return value
 
 
 def create_vector(L):

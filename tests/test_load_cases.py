@@ -96,9 +96,11 @@ def cantilever_cases(linear="lu", cells=(12, 3)):
 
 
 def test_three_cases_newton_order():
-    """One large-strain step with three cases: the monolithic consistent tangent converges quadratically."""
-    scene = bar_scene(d=3, dt=0.02, load_steps=1, hold_steps=0, cells=[2, 1, 1])
-    cases = [("a", 3, _axial(100.0, 3)), ("b", 2, _axial(60.0, 3)), ("c", 1, _axial(-20.0, 3))]
+    """One large-strain step with three cases: the monolithic consistent tangent converges quadratically.
+    In 2-D: the cases' code is the same in every dimension, and the 3-D three-case tangent took ~50 s to
+    compile (a cold form cache)."""
+    scene = bar_scene(d=2, dt=0.02, load_steps=1, hold_steps=0, cells=[2, 1])
+    cases = [("a", 3, _axial(100.0, 2)), ("b", 2, _axial(60.0, 2)), ("c", 1, _axial(-20.0, 2))]
     scene = with_cases(scene, cases)
     raw = scene.to_dict()
     raw["solver"] |= {"rtol": 1e-14, "atol": 1e-13, "max_it": 100, "max_cuts": 0}

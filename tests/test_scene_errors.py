@@ -1,9 +1,12 @@
-"""Bad input through the CLI (issue 7): `python -m bone_dolfinx run SCENE --out DIR` as a subprocess.
+"""Bad input through the CLI (issue 7): `python -m bone_dolfinx run SCENE --out DIR`.
 
 Every case must exit with status 2, print exactly one line on stderr that names the key (or file) and what
-was expected, print no traceback, and write nothing: DIR is not created (nor results/ in the cwd).
+was expected, print no traceback, and write nothing: DIR is not created (nor results/ in the cwd). The cases of
+CASES run in one subprocess (tests/cli_batch.py: the CLI's main per case, in its own directory, stdout and
+stderr captured at the file descriptors); the others as a subprocess each.
 """
 
+import json
 import os
 import subprocess
 import sys
@@ -200,26 +203,51 @@ def run_cli(args, cwd, timeout=120):
                           capture_output=True, text=True, timeout=timeout)
 
 
+def _case_dir(root, i):
+    d = root / f"case{i}"
+    d.mkdir()
+    (d / "garbage.stl").write_bytes(b"\x00\x01 this is not a mesh \xff" * 3)
+    (d / "garbage.stl.npz").write_bytes(b"\x00\x01 this is not an image \xff" * 3)
+    (d / "open.stl").write_text(OPEN_STL)
+    (d / "mesh.xyz").write_text("0 0 0\n")
+    return d
+
+
+@pytest.fixture(scope="module")
+def refusals(tmp_path_factory):
+    """{case id: (its directory's listing before, the run's result, its output directory)}, all CASES in one
+    subprocess."""
+    root = tmp_path_factory.mktemp("refusals")
+    jobs, dirs = [], []
+    for i, (_, text, extra, _) in enumerate(CASES):
+        d = _case_dir(root, i)
+        (d / "scene.toml").write_text(text)
+        dirs.append((d, set(os.listdir(d))))
+        jobs.append({"cwd": str(d), "argv": ["run", "scene.toml", "--out", str(d / "out"), *extra]})
+    (root / "jobs.json").write_text(json.dumps(jobs))
+    env = dict(os.environ)
+    env.pop("OMPI_COMM_WORLD_SIZE", None)
+    batch = os.path.join(os.path.dirname(__file__), "cli_batch.py")
+    proc = subprocess.run([sys.executable, batch, str(root / "jobs.json"), str(root / "results.json")],
+                          env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    results = json.loads((root / "results.json").read_text())
+    return {c[0]: (d, before, r) for c, (d, before), r in zip(CASES, dirs, results, strict=True)}
+
+
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
-def test_bad_input_exits_2_with_one_line_and_writes_nothing(case, tmp_path):
-    _, text, extra, needles = case
-    (tmp_path / "scene.toml").write_text(text)
-    (tmp_path / "garbage.stl").write_bytes(b"\x00\x01 this is not a mesh \xff" * 3)
-    (tmp_path / "garbage.stl.npz").write_bytes(b"\x00\x01 this is not an image \xff" * 3)
-    (tmp_path / "open.stl").write_text(OPEN_STL)
-    (tmp_path / "mesh.xyz").write_text("0 0 0\n")
-    before = set(os.listdir(tmp_path))
-    out = tmp_path / "out"
-    proc = run_cli(["scene.toml", "--out", str(out), *extra], cwd=tmp_path)
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, proc.stderr
-    assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout
-    assert len(lines) == 1, proc.stderr
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(case, refusals):
+    d, before, proc = refusals[case[0]]
+    needles = case[3]
+    lines = proc["stderr"].strip().splitlines()
+    assert proc["returncode"] == 2, proc["stderr"]
+    assert "Traceback" not in proc["stderr"] and "Traceback" not in proc["stdout"]
+    assert len(lines) == 1, proc["stderr"]
     assert lines[0].startswith("bone-dolfinx: error: ")
     for needle in needles:
         assert needle in lines[0], lines[0]
-    assert not out.exists()
-    assert set(os.listdir(tmp_path)) == before  # no results/ either
+    assert not (d / "out").exists()
+    assert set(os.listdir(d)) == before  # no results/ either
 
 
 def test_missing_scene_file_exits_2(tmp_path):

@@ -25,8 +25,11 @@ def scene(mesh=BOX, load=LOAD, **sections):
     return raw | sections
 
 
-CASES = [{"name": "a", "weight": 3, "load": [{"on": "xmax", "traction": [0.3, -0.1, 0.05]}]},
-         {"name": "b", "weight": 1, "load": [{"on": "xmax", "traction": [-0.1, 0.0, 0.2]}],
+# The load cases in 2-D: their code is the same in every dimension, and ufl.derivative of a 3-D two-case
+# residual took 14-24 s to compile (a cold form cache), a tenth of that in 2-D.
+RECT = {"shape": "rectangle", "size": [4.0, 1.0], "cells": [6, 2]}
+CASES = [{"name": "a", "weight": 3, "load": [{"on": "xmax", "traction": [0.3, -0.1]}]},
+         {"name": "b", "weight": 1, "load": [{"on": "xmax", "traction": [-0.1, 0.2]}],
           "fix": [{"on": "ymin", "components": ["y"]}]}]
 
 SCENES = {
@@ -45,8 +48,8 @@ SCENES = {
                                      spring=[{"on": "ymin", "stiffness": 2.0}]),
     "frozen tangent": scene(solver={"tangent": "frozen"}),
     "staggered": scene(solver={"coupling": "staggered"}),
-    "two load cases": scene(load=None, load_case=CASES),
-    "two load cases, p = 2": scene(load=None, load_case=CASES, density={"case_exponent": 2.0}),
+    "two load cases (2-D)": scene(RECT, load=None, load_case=CASES),
+    "two load cases, p = 2 (2-D)": scene(RECT, load=None, load_case=CASES, density={"case_exponent": 2.0}),
 }
 
 

@@ -56,7 +56,7 @@ class SectionTorque:
 
     def _interpolate(self, u):
         f = fem.Function(self.U)
-        f.interpolate(fem.Expression(u, compat.interpolation_points(self.U)))
+        f.interpolate(compat.expression(u, compat.interpolation_points(self.U)))
         return f
 
     def _vector(self, form) -> np.ndarray:

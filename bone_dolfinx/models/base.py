@@ -136,7 +136,7 @@ class ModelBase:
 
     def jacobian_determinant(self, J) -> None:
         """det F at the quadrature points, for min_jacobian (one Expression, built once)."""
-        self._J_expr = fem.Expression(J, compat.interpolation_points(self.Q))
+        self._J_expr = compat.expression(J, compat.interpolation_points(self.Q))
         self._J_values = fem.Function(self.Q)
 
     # --- the protocol's shared part -------------------------------------------------------------------------

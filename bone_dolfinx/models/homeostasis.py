@@ -53,4 +53,4 @@ def reference_stimulus(model, case, out: fem.Function) -> None:
         solver.destroy()
     den = model.scene.density
     stimulus = (model.rho_n / den.reference) ** (den.n - den.m) * mech.psi
-    out.interpolate(fem.Expression(stimulus, compat.interpolation_points(out.function_space)))
+    out.interpolate(compat.expression(stimulus, compat.interpolation_points(out.function_space)))

@@ -28,13 +28,13 @@ class LocalDensity:
     def build_local_density(self, scene) -> None:
         """The Expressions of the local step and of the checks (each built once), the mass form, ρ₀."""
         points = compat.interpolation_points(self.Q)
-        self.rho_step = fem.Expression(self.rho, points)  # a local Newton step at every quadrature point
+        self.rho_step = compat.expression(self.rho, points)  # a local Newton step at every quadrature point
         self.mass_form = fem.form(self.rho_k * self.dx)
         self.jacobian_determinant(self.J)
         r, scale = self.law.complementarity(self.rho_k, self.rho_n, self.psi_neo)
         if self.shell is not None:  # a frozen shell solves ρ = ρ_n, not the law
             r = self.shell.freeze(r, 0.0)
-        self._check = [(fem.Expression(e, points), fem.Function(self.Q)) for e in (r, scale)]
+        self._check = [(compat.expression(e, points), fem.Function(self.Q)) for e in (r, scale)]
         # staggered and explicit: ρ is a coefficient while u is solved, updated after (finish_local_newton)
         self.before_residual = None if self.coupling.staggered else self.local_newton_step
         self.set_initial_density(scene.density.initial)

@@ -186,7 +186,7 @@ class NodalModel(ModelBase):
         else:
             expr = profile_expression(initial, ufl.SpatialCoordinate(self.mesh))
             if initial.method == "interpolate":
-                r.interpolate(fem.Expression(expr, compat.interpolation_points(self.R)))
+                r.interpolate(compat.expression(expr, compat.interpolation_points(self.R)))
             else:
                 self._project(expr, r)
             r.x.scatter_forward()
