@@ -1,9 +1,9 @@
 """Bad input through the CLI (issue 7): `python -m bone_dolfinx run SCENE --out DIR`.
 
 Every case must exit with status 2, print exactly one line on stderr that names the key (or file) and what
-was expected, print no traceback, and write nothing: DIR is not created (nor results/ in the cwd). The cases of
-CASES run in one subprocess (tests/cli_batch.py: the CLI's main per case, in its own directory, stdout and
-stderr captured at the file descriptors); the others as a subprocess each.
+was expected, print no traceback, and write nothing: DIR is not created (nor results/ in the cwd). The cases
+of CASES run in one subprocess (tests/cli_batch.py: the CLI's main per case, in its own directory, stdout
+and stderr captured at the file descriptors); the others as a subprocess each.
 """
 
 import json
