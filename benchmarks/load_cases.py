@@ -47,7 +47,8 @@ def cases_scene(spec: dict):
     K = spec["K"]
     if spec["bone"] == "femur":
         femur = scenes / "femur_load_cases.toml"
-        raw = load_scene(femur, overrides=common + ["time.adaptive=false"]).to_dict()
+        # P1, as when the group's table was measured (the scene's P2 came later: docs/load_cases.md)
+        raw = load_scene(femur, overrides=common + ["time.adaptive=false", "mesh.degree=1"]).to_dict()
         raw["load_case"] = raw["load_case"][:K]
         return validate(raw)
     raw = load_scene(scenes / "humerus_serve.toml", overrides=common).to_dict()
