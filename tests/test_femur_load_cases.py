@@ -105,3 +105,23 @@ def test_case_loads_spread_over_length_times_thickness():
     np.testing.assert_allclose(force, [942.41, -2116.68], rtol=1e-11)
     trochanter = model.loads[1]
     np.testing.assert_allclose(trochanter.traction * trochanter.area, [-330.04, 620.71], rtol=1e-12)
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("degree", [1, 2])
+def test_quadratic_displacements_remove_the_checkerboard(degree):
+    """Midstance alone to biological equilibrium on the scene's mesh (h = 4): on linear triangles the density
+    oscillates at the element scale (~50 % of the interior cells an isolated extremum: docs/load_cases.md),
+    with P2 displacements (the scene's default) it does not — the demo's rule, fixed before the runs."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("femur_demo", REPO / "demos" / "femur_load_cases.py")
+    demo = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(demo)
+    out, _, scene = demo.run_scene([0], [f"mesh.degree={degree}"], MPI.COMM_WORLD)
+    assert scene.mesh.degree == degree and out["stop"] == "equilibrium"
+    iso = out["oscillation"]["isolated_extrema"]
+    if degree == 1:
+        assert iso > 0.3 and not out["oscillation"]["free"], iso
+    else:
+        assert iso <= 0.01 and out["oscillation"]["free"], iso
