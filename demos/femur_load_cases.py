@@ -55,6 +55,10 @@ DIRECTION = {"calcar": +1, "principal_compressive": +1, "wards_triangle": -1, "g
 MARGIN = 0.02  # g/cm³: 2 % of ρ0 = ρ* = 1, well above the solver's tolerance, well below the case spread
 CONTRAST = 0.10  # a feature is present in a run when its mean differs from the bone's mean by 10 % (its way)
 QUICK = ["mesh.mesh_size=10", "time.hold_steps=2"]
+#: the features' own tests (bone_dolfinx/metrics/femur_features.py, fixed before the runs)
+from bone_dolfinx.metrics.femur_features import STATIONS  # noqa: E402
+from bone_dolfinx.metrics.femur_features import TOL as FEATURE_TOL  # noqa: E402
+
 #: no element-scale oscillation (fixed before the runs; bone_dolfinx/metrics/checkerboard.py): Geary's C of
 #: the cell densities below half that of uncorrelated values (C = 1; a checkerboard 2; a clean 6.5 mm strip at
 #: h = 4 about 0.3), and at most 2 % of the interior cells an isolated extremum (beyond all neighbours by TOL)
@@ -106,8 +110,39 @@ def run_scene(which, overrides, comm):
            "region_cells": {k: v["cells"] for k, v in regions.items()}}
     snapshot = gather_cells(comm, model.mesh, rho)
     out["oscillation"] = comm.bcast(oscillation(*snapshot) if comm.rank == 0 else None, root=0)
+    out["features"] = features(comm, centroids, areas, rho, out["regions"])
     sim.solver.destroy()
-    return out, snapshot, scene
+    return out, snapshot, scene, (centroids, areas, rho)
+
+
+def features(comm, centroids, areas, rho, regions) -> dict:
+    """The lecture's features, each by its own rule (bone_dolfinx/metrics/femur_features.py; collective)."""
+    from bone_dolfinx.metrics import femur_features as ff
+
+    return {"compressive_band": ff.compressive_band(comm, centroids, areas, rho),
+            "cortical_shaft": ff.cortical_shaft(comm, centroids, areas, rho),
+            "wards_below_bands": ff.wards_below_bands(regions)}
+
+
+def similarity(comm, local: dict) -> dict:
+    """Each run's cell map against the combined one. The runs share their mesh but not its distribution:
+    the cells are gathered on rank 0 and matched by their centroids (checked), then compared."""
+    from bone_dolfinx.metrics.femur_features import map_similarity
+
+    gathered = {run: comm.gather(cells, root=0) for run, cells in local.items()}
+    out = None
+    if comm.rank == 0:
+        maps = {}
+        for run, parts in gathered.items():
+            c, a, rho = (np.concatenate([p[i] for p in parts]) for i in range(3))
+            order = np.lexsort((np.round(c[:, 1], 6), np.round(c[:, 0], 6)))
+            maps[run] = c[order], a[order], rho[order]
+        c0, areas, ref = maps["combined"]
+        if not all(c.shape == c0.shape and np.allclose(c, c0, atol=1e-9) for c, _, _ in maps.values()):
+            raise RuntimeError("the runs' cells differ: the maps cannot be compared cell by cell")
+        out = {run: map_similarity(MPI.COMM_SELF, areas, rho, ref) for run, (_, _, rho) in maps.items()
+               if run != "combined"}
+    return comm.bcast(out, root=0)
 
 
 def gather_cells(comm, mesh, rho):
@@ -229,10 +264,10 @@ def main():
     args = parser.parse_args()
     comm = MPI.COMM_WORLD
     overrides = (QUICK if args.quick else []) + args.set
-    runs, cells, scene = {}, {}, None
+    runs, cells, local, scene = {}, {}, {}, None
     start = time.perf_counter()
     for name, which in RUNS.items():
-        runs[name], cells[name], scene = run_scene(which, overrides, comm)
+        runs[name], cells[name], scene, local[name] = run_scene(which, overrides, comm)
         r = runs[name]
         if comm.rank == 0:
             print(f"{name:>9}: {r['steps']:>3} steps, t = {r['final_time']:<9.5g} "
@@ -245,6 +280,7 @@ def main():
                   f"({'no oscillation' if r['oscillation']['free'] else 'OSCILLATES'})", flush=True)
     verdicts = only_in_combination(runs)
     present = features_present(runs)
+    similar = similarity(comm, local)
     from bone_dolfinx.metrics.femur_regions import RATIOS, REGION_NAMES, femur_regions
 
     data = {"scene": str(SCENE.relative_to(REPO)), "overrides": overrides, "ranks": comm.size,
@@ -254,7 +290,8 @@ def main():
             "region_exact_area_mm2": {k: s.area for k, s in femur_regions().items()},
             "rule": {"margin": MARGIN, "contrast": CONTRAST, "direction": DIRECTION},
             "oscillation_rule": OSCILLATION, "runs": runs,
-            "only_in_combination": verdicts, "features_present": present,
+            "only_in_combination": verdicts, "features_present": present, "similarity_to_combined": similar,
+            "feature_rule": {"stations": STATIONS, "tol": FEATURE_TOL},
             "statement": statement(verdicts) + " By contrast against the bone's mean (more than "
             f"{CONTRAST:.0%} in the lecture's direction), features present only in the combination: "
             + (", ".join(present["only_in_combination"]) or "none") + ".",
@@ -264,6 +301,20 @@ def main():
         for run, row in present["runs"].items():
             print(f"{run:>9} contrast vs the bone's mean: " + "  ".join(
                 f"{k} {v['contrast']:+.0%}{'*' if v['present'] else ''}" for k, v in row.items()))
+        for run, r in runs.items():
+            f = r["features"]
+            band, shaft, wards = f["compressive_band"], f["cortical_shaft"], f["wards_below_bands"]
+            sim = similar.get(run)
+            joined = "connected" if band["connected"] else "NOT connected"
+            print(f"{run:>9} features: compressive band {joined}"
+                  f" ({band['stations_above']}/{band['stations']} stations denser than the flanks by "
+                  f"> {FEATURE_TOL:g}), cortical shaft "
+                  f"{'dense around a low canal' if shaft['dense_cortex_around_canal'] else 'NOT'}"
+                  f" ({shaft['stations_above']}/{shaft['stations']}), Ward's triangle "
+                  f"{'below' if wards['below'] else 'NOT below'} the band "
+                  f"({wards['principal_minus_wards']:+.3f})"
+                  + (f"; against combined: r = {sim['pearson_r']:.3f}, L2 {sim['relative_l2']:.3f}"
+                     if sim else ""))
         args.out.mkdir(parents=True, exist_ok=True)
         vmax = float(np.percentile(np.concatenate([c[1] for c in cells.values()]), 99))
         fig = figure(args.out, runs, cells, vmax)

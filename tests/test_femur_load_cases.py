@@ -55,6 +55,14 @@ def test_quick_demo_json(serial):
         assert 0 <= osc["isolated_extrema"] <= 1 and osc["neighbour_contrast"] >= 0
         assert osc["free"] == (osc["neighbour_contrast"] < rule["neighbour_contrast"]
                                and osc["isolated_extrema"] <= rule["isolated_extrema"])
+        f, tol = r["features"], data["feature_rule"]["tol"]  # each feature's verdict follows from its numbers
+        assert f["compressive_band"]["connected"] == all(e > tol for e in f["compressive_band"]["excess"])
+        assert f["cortical_shaft"]["dense_cortex_around_canal"] == all(
+            e > tol for e in f["cortical_shaft"]["cortex_minus_canal"])
+        assert f["wards_below_bands"]["principal_minus_wards"] == pytest.approx(
+            r["regions"]["principal_compressive"] - r["regions"]["wards_triangle"], rel=1e-12)
+        if run != "combined":
+            assert -1 <= data["similarity_to_combined"][run]["pearson_r"] <= 1
         area = r["initial_mass_per_thickness"]  # ρ0 = 1: the initial mass per thickness is the area
         assert r["mass_per_thickness"] == pytest.approx(r["density"]["mean"] * area, rel=1e-12)
     # rule 1 recomputed from the stored means
@@ -118,7 +126,7 @@ def test_quadratic_displacements_remove_the_checkerboard(degree):
     spec = importlib.util.spec_from_file_location("femur_demo", REPO / "demos" / "femur_load_cases.py")
     demo = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(demo)
-    out, _, scene = demo.run_scene([0], [f"mesh.degree={degree}"], MPI.COMM_WORLD)
+    out, _, scene, _ = demo.run_scene([0], [f"mesh.degree={degree}"], MPI.COMM_WORLD)
     assert scene.mesh.degree == degree and out["stop"] == "equilibrium"
     iso = out["oscillation"]["isolated_extrema"]
     if degree == 1:
