@@ -80,6 +80,9 @@ def schedule(load_steps: int, hold_steps: int, dt: float, load_dt_scale: float =
 EQUILIBRIUM_DT = 1e12
 #: ... and, if Newton fails on it, the growth of the pseudo-transient continuation that replaces it.
 CONTINUATION_GROWTH = 10.0
+#: ... which tries the rest in one step (once) after a part whose max|Δρ| fell below this fraction of ρ*:
+#: from there on every part cost one Newton iteration (the femur: 8 parts from Δt = 1e6 dt to 1e12 dt).
+JUMP_BELOW = 1e-3
 
 
 def equilibrium_schedule(time) -> list:
@@ -206,7 +209,8 @@ class StepController:
     def _continued(self, t1: float):
         """The equilibrium step: one try of the whole Δt; if Newton fails on it, pseudo-transient continuation
         instead of halves — steps of Δt = dt, g dt, g² dt, … (g = CONTINUATION_GROWTH), each with the usual
-        cuts, the last ending at t1. Its sub-steps count as cuts."""
+        cuts, the last ending at t1; once a step's max|Δρ| ≤ JUMP_BELOW ρ*, one try of the rest (if it fails,
+        the continuation goes on). Its sub-steps count as cuts; a failed try's iterations count."""
         attempt = self.stepper.attempt(self.t, t1, 1.0)
         if attempt.ok:
             self.t, self.load_factor = t1, 1.0
@@ -215,13 +219,24 @@ class StepController:
                             attempt.bound_mass)
         logger.info("step %d: %s; pseudo-transient continuation to the equilibrium", self.step + 1,
                     attempt.problem)
-        parts, dt = [], self.time.dt
+        parts, dt, tried, jumps = [], self.time.dt, [attempt], 0
         while self.t < t1:
             end = t1 if self.t + 2 * dt > t1 else self.t + dt  # the rest in one step rather than a sliver
             parts.append(self._advance(end, 1.0))
             dt *= CONTINUATION_GROWTH
-        failures = sum((Counter(p.failures) for p in parts), Counter({attempt.kind or "other": 1}))
-        return _Advance(attempt.newton_iterations + sum(p.newton_iterations for p in parts),
+            if self.t < t1 and not jumps and parts[-1].max_density_change <= JUMP_BELOW * self.reference:
+                jumps += 1  # near the steady state: the rest in one try (once), as the first try did
+                jump = self.stepper.attempt(self.t, t1, 1.0)
+                if jump.ok:
+                    self.t = t1
+                    parts.append(_Advance(jump.newton_iterations, jump.residual_norms,
+                                          jump.linear_iterations, jump.max_density_change, jump.rate, 0, {},
+                                          jump.density_at_bound, jump.bound_mass))
+                else:
+                    tried.append(jump)
+        failures = sum((Counter(p.failures) for p in parts),
+                       sum((Counter({a.kind or "other": 1}) for a in tried), Counter()))
+        return _Advance(sum(a.newton_iterations for a in tried) + sum(p.newton_iterations for p in parts),
                         parts[-1].residual_norms, sum(p.linear_iterations for p in parts),
                         sum(p.max_density_change for p in parts), parts[-1].rate,
                         len(parts) + sum(p.cuts for p in parts), dict(failures), parts[-1].density_at_bound,
