@@ -223,6 +223,9 @@ class StepController:
         while self.t < t1:
             end = t1 if self.t + 2 * dt > t1 else self.t + dt  # the rest in one step rather than a sliver
             parts.append(self._advance(end, 1.0))
+            logger.info("step %d: continuation to t = %g: %d Newton iterations, %d cuts, max|Δρ| = %.3g",
+                        self.step + 1, self.t, parts[-1].newton_iterations, parts[-1].cuts,
+                        parts[-1].max_density_change)
             dt *= CONTINUATION_GROWTH
             if self.t < t1 and not jumps and parts[-1].max_density_change <= JUMP_BELOW * self.reference:
                 jumps += 1  # near the steady state: the rest in one try (once), as the first try did
