@@ -10,8 +10,11 @@ tables not read), as a T-score against each. Draws OUT/femur3d.png (the density 
 through the head centre and the shaft axis, and the synthetic DXA with the two hip regions) for the first
 mesh.
 
-    docker/run python3 demos/femur3d.py [--meshes 8 6 4] [--ranks 2] [--out results/demos/femur3d]
+    docker/run python3 demos/femur3d.py [--meshes 8 6] [--ranks 2] [--out results/demos/femur3d] [--set K=V]
     docker/run python3 demos/femur3d.py --cheap     # mesh 14, 2 load steps (a test)
+
+The scene is quadratic (P2, 4-point quadrature density); the linear-tet rows of docs/load_cases.md come
+from `--set mesh.degree=1 --set mesh.quadrature_degree=1 --out results/demos/femur3d_p1`.
 
 Runs already done (DIR/metrics.json) are reused.
 """
@@ -108,18 +111,20 @@ def section_figure(row: dict, path: Path) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--meshes", type=float, nargs="+", default=[8.0, 6.0, 4.0])
+    ap.add_argument("--meshes", type=float, nargs="+", default=[8.0, 6.0])
     ap.add_argument("--ranks", type=int, default=2)
     ap.add_argument("--out", default=str(REPO / "results" / "demos" / "femur3d"))
     ap.add_argument("--cheap", action="store_true", help="mesh 14, 2 load steps (a test)")
     ap.add_argument("--no-figure", action="store_true")
+    ap.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                    help="a scene key for every run (repeatable)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    meshes, sets = ([14.0], ["time.load_steps=2"]) if args.cheap else (args.meshes, [])
+    meshes, sets = ([14.0], ["time.load_steps=2", *args.set]) if args.cheap else (args.meshes, args.set)
     rows = [run(out, h, args.ranks, sets) for h in meshes]
-    (out / "femur3d.json").write_text(json.dumps({"scene": str(SCENE), "nhanes_neck": NHANES_NECK,
-                                                  "meshes": rows}, indent=1))
+    summary = {"scene": str(SCENE), "sets": sets, "nhanes_neck": NHANES_NECK, "meshes": rows}
+    (out / "femur3d.json").write_text(json.dumps(summary, indent=1))
     print("mesh DOFs | formed resorbed | shaft aBMD (ratio) | neck aBMD initial -> final (area cm²) | "
           "total hip aBMD (area) | neck T-score (women / men 20-29) | Newton")
     for r in rows:
