@@ -19,6 +19,7 @@ from pathlib import Path
 from mpi4py import MPI
 
 import dolfinx.fem as fem
+import numpy as np
 
 from bone_dolfinx.scene import load_scene
 from bone_dolfinx.stepping.simulation import Simulation
@@ -41,11 +42,33 @@ def run(path, sets, comm):
     return sim, summary, wall
 
 
+def aligned(a, b):
+    """a's density as a Function on b's space, matched cell by cell through the mesh's input cell index:
+    the two runs build the same mesh, but its partition between ranks may differ from one build to the next.
+    The density lives in a cell-wise space (quadrature points or DG): each cell's values move with it."""
+    V = b.model.rho_k.function_space
+    out = fem.Function(V)
+    per_cell = []
+    for sim in (a, b):
+        W = sim.model.rho_k.function_space
+        topology = W.mesh.topology
+        n = topology.index_map(topology.dim).size_local
+        dofs = W.dofmap.list[:n]
+        per_cell.append((topology.original_cell_index[:n], dofs, sim.model.rho_k.x.array[dofs]))
+    comm = b.model.comm
+    index = np.concatenate(comm.allgather(per_cell[0][0]))
+    values = np.concatenate(comm.allgather(per_cell[0][2]))
+    table = np.empty((index.max() + 1, values.shape[1]))
+    table[index] = values
+    out.x.array[per_cell[1][1]] = table[per_cell[1][0]]
+    out.x.scatter_forward()
+    return out
+
+
 def l2_distance(a, b) -> float:
     """||ρ_a − ρ_b|| / ||ρ_b|| over the mesh (the same scene: the same mesh and quadrature points)."""
     m = b.model
-    other = fem.Function(m.rho_k.function_space)
-    other.x.array[:] = a.model.rho_k.x.array
+    other = aligned(a, b)
     num = fem.assemble_scalar(fem.form((other - m.rho_k) ** 2 * m.dx))
     den = fem.assemble_scalar(fem.form(m.rho_k**2 * m.dx))
     return float((m.comm.allreduce(num) / m.comm.allreduce(den)) ** 0.5)
@@ -55,7 +78,7 @@ def pointwise(a, b) -> dict:
     """max|ρ_a − ρ_b| / max ρ_b and the number of density values that differ by more than 1e-6 of it."""
     m = b.model
     n = m.rho_k.function_space.dofmap.index_map.size_local
-    diff = abs(a.model.rho_k.x.array[:n] - m.rho_k.x.array[:n])
+    diff = abs(aligned(a, b).x.array[:n] - m.rho_k.x.array[:n])
     scale = m.comm.allreduce(float(m.rho_k.x.array[:n].max(initial=0.0)), op=MPI.MAX)
     worst = m.comm.allreduce(float(diff.max(initial=0.0)), op=MPI.MAX)
     return {"max_rel": worst / scale, "values_apart": m.comm.allreduce(int((diff > 1e-6 * scale).sum())),

@@ -112,6 +112,14 @@ class NewtonSolver:
             opts.delValue(PREFIX + key)
         self._pending = []
 
+    @property
+    def tolerances(self) -> tuple:
+        """(rtol, atol, max_it) as set_tolerances set them."""
+        if self._tolerances is not None:
+            return self._tolerances
+        rtol, atol, _, max_it = self.snes.getTolerances()
+        return rtol, atol, max_it
+
     def set_tolerances(self, rtol: float, atol: float, max_it: int) -> None:
         self._tolerances = (rtol, atol, max_it)
         self.snes.setTolerances(rtol=rtol, atol=atol, max_it=max_it)

@@ -11,7 +11,8 @@ import pytest
 
 from bone_dolfinx.errors import StepFailure
 from bone_dolfinx.scene.schema import Time
-from bone_dolfinx.stepping.controller import EQUILIBRIUM_DT, Attempt, StepController, schedule
+from bone_dolfinx.stepping.controller import (CONTINUATION_RTOL, EQUILIBRIUM_DT, Attempt, StepController,
+                                              schedule)
 
 
 class Relaxation:
@@ -19,9 +20,11 @@ class Relaxation:
         self.k, self.rho_eq, self.fail_above, self.fail_change = k, rho_eq, fail_above, fail_change
         self.rho = 1.0
         self.tries = []  # (t0, t1, load factor) of every attempt
+        self.rtols = []  # the Newton tolerance each attempt was asked for (None: the scene's)
 
-    def attempt(self, t0, t1, load_factor):
+    def attempt(self, t0, t1, load_factor, rtol=None):
         self.tries.append((t0, t1, load_factor))
+        self.rtols.append(rtol)
         dt = t1 - t0
         if dt > self.fail_above * (1 + 1e-12):
             return Attempt(ok=False, newton_iterations=3, problem="Newton did not converge (fake)")
@@ -156,8 +159,9 @@ def whole_rho(tm):
 
 
 def test_equilibrium_mode_is_the_load_steps_and_one_infinite_step():
-    """time.mode = "equilibrium": the load steps as scheduled, then one step of EQUILIBRIUM_DT × dt, whose
-    implicit-Euler update of the relaxation is ρ_eq to 1e-12 (closed form: (ρ + Δt k ρ_eq)/(1 + Δt k))."""
+    """time.mode = "equilibrium": the load steps as scheduled (to CONTINUATION_RTOL), then one step of
+    EQUILIBRIUM_DT × dt (to the scene's tolerance), whose implicit-Euler update of the relaxation is ρ_eq to
+    1e-12 (closed form: (ρ + Δt k ρ_eq)/(1 + Δt k))."""
     tm = Time(dt=2.0, load_steps=2, hold_steps=50, load_dt_scale=0.25, mode="equilibrium")
     fake = Relaxation()
     results = run(StepController(tm, 4, 1.0, fake))
@@ -165,13 +169,15 @@ def test_equilibrium_mode_is_the_load_steps_and_one_infinite_step():
                                                                           (EQUILIBRIUM_DT * 2.0, 1.0)])
     assert len(results) == 3 and results[-1].cuts == 0
     assert fake.rho == pytest.approx(2.0, rel=1e-11)
+    assert fake.rtols == [CONTINUATION_RTOL, CONTINUATION_RTOL, None]  # the answer to the scene's tolerance
 
 
 def test_equilibrium_step_that_fails_continues_pseudo_transiently():
     """Where the infinite step fails (here: any step that changes ρ by more than 0.35), the steps are dt,
     g dt, g² dt, … (g = 10) and the rest in one, each with the usual cuts: from ρ = 4/3 after the load step,
     Δt = 2 would change ρ by 0.44 and is halved (1 and 1 pass: 5/3, 11/6), then 20, 200, … pass, and the
-    state ends at ρ_eq."""
+    state ends at ρ_eq. The load step and the continuation's steps are asked for CONTINUATION_RTOL, every try
+    that ends at the equilibrium time (the first infinite step, the jump, the last) for the scene's."""
     tm = Time(dt=2.0, load_steps=1, hold_steps=0, load_dt_scale=0.25, mode="equilibrium")
     fake = Relaxation(fail_change=0.35)
     results = run(StepController(tm, 4, 1.0, fake))
@@ -181,3 +187,8 @@ def test_equilibrium_step_that_fails_continues_pseudo_transiently():
     assert results[-1].t == pytest.approx(0.5 + EQUILIBRIUM_DT * 2.0, rel=1e-15)
     assert len(results) == 2 and results[-1].cuts > 0 and len(tries) < 40
     assert fake.rho == pytest.approx(2.0, rel=1e-12)
+    t_end = 0.5 + EQUILIBRIUM_DT * 2.0
+    final = [abs(t1 - t_end) <= 1e-15 * t_end for _, t1, _ in fake.tries]
+    assert sum(final) >= 2 and final[-1]
+    assert [r for r, f in zip(fake.rtols, final) if f] == [None] * sum(final)
+    assert set(r for r, f in zip(fake.rtols, final) if not f) == {CONTINUATION_RTOL}

@@ -60,7 +60,8 @@ class StepResult:
 
 
 class Stepper(Protocol):
-    def attempt(self, t0: float, t1: float, load_factor: float) -> Attempt: ...
+    # rtol: a looser Newton tolerance for this try (None: the scene's solver.rtol)
+    def attempt(self, t0: float, t1: float, load_factor: float, rtol: float | None = None) -> Attempt: ...
     def snapshot(self) -> Any: ...  # the model's state, to undo an accepted step
     def restore(self, snapshot: Any) -> None: ...
     def max_difference(self, a: Any, b: Any) -> float: ...  # max |a − b| over every value (every rank)
@@ -83,6 +84,11 @@ CONTINUATION_GROWTH = 10.0
 #: ... which tries the rest in one step (once) after a part whose max|Δρ| fell below this fraction of ρ*:
 #: from there on every part cost one Newton iteration (the femur: 8 parts from Δt = 1e6 dt to 1e12 dt).
 JUMP_BELOW = 1e-3
+#: The load steps and the continuation's steps before the last are converged only to this relative residual
+#: (or the scene's solver.rtol if looser): only the last state is the answer, and the steps before it feed it
+#: through ρ_n, which a step of Δt = 1e12 dt forgets to 1e-12 — the equilibrium is the same to the last step's
+#: tolerance.
+CONTINUATION_RTOL = 1e-3
 
 
 def equilibrium_schedule(time) -> list:
@@ -154,7 +160,10 @@ class StepController:
         rejected, newton, linear = 0, 0, 0
         while True:
             snap = (self.stepper.snapshot(), self.t, self.load_factor) if control else None
-            result = self._continued(t1) if self.equilibrium and hold else self._advance(t1, lf1)
+            if self.equilibrium:  # the load steps only lead to the equilibrium step: CONTINUATION_RTOL
+                result = self._continued(t1) if hold else self._advance(t1, lf1, rtol=CONTINUATION_RTOL)
+            else:
+                result = self._advance(t1, lf1)
             estimate = self._error_estimate(result, t1 - t0) if control else None
             if estimate is None or estimate <= tol:
                 break
@@ -183,10 +192,11 @@ class StepController:
         self.last = out
         return out
 
-    def _advance(self, t1: float, lf1: float, depth: int = 0):
+    def _advance(self, t1: float, lf1: float, depth: int = 0, rtol: float | None = None):
         """One try; on failure two half steps, recursively. Returns a StepResult-like record (cuts
-        counted)."""
-        attempt = self.stepper.attempt(self.t, t1, lf1)
+        counted). `rtol`: the tries' Newton tolerance if looser than the scene's."""
+        attempt = self.stepper.attempt(self.t, t1, lf1, rtol) if rtol is not None else \
+            self.stepper.attempt(self.t, t1, lf1)
         if attempt.ok:
             self.t, self.load_factor = t1, lf1
             return _Advance(attempt.newton_iterations, attempt.residual_norms, attempt.linear_iterations,
@@ -197,8 +207,8 @@ class StepController:
                               f"after {depth} step cuts")
         logger.info("step %d: %s; cutting the step", self.step + 1, attempt.problem)
         t_mid, lf_mid = 0.5 * (self.t + t1), 0.5 * (self.load_factor + lf1)
-        first = self._advance(t_mid, lf_mid, depth + 1)
-        second = self._advance(t1, lf1, depth + 1)
+        first = self._advance(t_mid, lf_mid, depth + 1, rtol)
+        second = self._advance(t1, lf1, depth + 1, rtol)
         failures = Counter(first.failures) + Counter(second.failures) + Counter({attempt.kind or "other": 1})
         return _Advance(first.newton_iterations + second.newton_iterations, second.residual_norms,
                         first.linear_iterations + second.linear_iterations,
@@ -210,7 +220,8 @@ class StepController:
         """The equilibrium step: one try of the whole Δt; if Newton fails on it, pseudo-transient continuation
         instead of halves — steps of Δt = dt, g dt, g² dt, … (g = CONTINUATION_GROWTH), each with the usual
         cuts, the last ending at t1; once a step's max|Δρ| ≤ JUMP_BELOW ρ*, one try of the rest (if it fails,
-        the continuation goes on). Its sub-steps count as cuts; a failed try's iterations count."""
+        the continuation goes on). Every step but the one ending at t1 to CONTINUATION_RTOL only. Its
+        sub-steps count as cuts; a failed try's iterations count."""
         attempt = self.stepper.attempt(self.t, t1, 1.0)
         if attempt.ok:
             self.t, self.load_factor = t1, 1.0
@@ -222,7 +233,7 @@ class StepController:
         parts, dt, tried, jumps = [], self.time.dt, [attempt], 0
         while self.t < t1:
             end = t1 if self.t + 2 * dt > t1 else self.t + dt  # the rest in one step rather than a sliver
-            parts.append(self._advance(end, 1.0))
+            parts.append(self._advance(end, 1.0, rtol=None if end == t1 else CONTINUATION_RTOL))
             logger.info("step %d: continuation to t = %g: %d Newton iterations, %d cuts, max|Δρ| = %.3g",
                         self.step + 1, self.t, parts[-1].newton_iterations, parts[-1].cuts,
                         parts[-1].max_density_change)

@@ -28,7 +28,17 @@ class ModelStepper:
         self.predictor.forget()
         self.solver.reset_preconditioner()
 
-    def attempt(self, t0: float, t1: float, load_factor: float) -> Attempt:
+    def attempt(self, t0: float, t1: float, load_factor: float, rtol: float | None = None) -> Attempt:
+        if rtol is None or rtol <= self.solver.tolerances[0]:
+            return self._attempt(t0, t1, load_factor)
+        scene = self.solver.tolerances
+        self.solver.set_tolerances(rtol, *scene[1:])
+        try:
+            return self._attempt(t0, t1, load_factor)
+        finally:
+            self.solver.set_tolerances(*scene)
+
+    def _attempt(self, t0: float, t1: float, load_factor: float) -> Attempt:
         m = self.model
         m.dt.value = t1 - t0
         m.load_factor.value = load_factor
