@@ -11,8 +11,13 @@ import pytest
 
 from bone_dolfinx.errors import StepFailure
 from bone_dolfinx.scene.schema import Time
-from bone_dolfinx.stepping.controller import (CONTINUATION_RTOL, EQUILIBRIUM_DT, Attempt, StepController,
-                                              schedule)
+from bone_dolfinx.stepping.controller import (
+    CONTINUATION_RTOL,
+    EQUILIBRIUM_DT,
+    Attempt,
+    StepController,
+    schedule,
+)
 
 
 class Relaxation:
