@@ -195,5 +195,5 @@ def test_equilibrium_step_that_fails_continues_pseudo_transiently():
     t_end = 0.5 + EQUILIBRIUM_DT * 2.0
     final = [abs(t1 - t_end) <= 1e-15 * t_end for _, t1, _ in fake.tries]
     assert sum(final) >= 2 and final[-1]
-    assert [r for r, f in zip(fake.rtols, final) if f] == [None] * sum(final)
-    assert set(r for r, f in zip(fake.rtols, final) if not f) == {CONTINUATION_RTOL}
+    assert [r for r, f in zip(fake.rtols, final, strict=True) if f] == [None] * sum(final)
+    assert {r for r, f in zip(fake.rtols, final, strict=True) if not f} == {CONTINUATION_RTOL}
