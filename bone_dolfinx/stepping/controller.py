@@ -195,8 +195,7 @@ class StepController:
     def _advance(self, t1: float, lf1: float, depth: int = 0, rtol: float | None = None):
         """One try; on failure two half steps, recursively. Returns a StepResult-like record (cuts
         counted). `rtol`: the tries' Newton tolerance if looser than the scene's."""
-        attempt = self.stepper.attempt(self.t, t1, lf1, rtol) if rtol is not None else \
-            self.stepper.attempt(self.t, t1, lf1)
+        attempt = self.stepper.attempt(self.t, t1, lf1, rtol)
         if attempt.ok:
             self.t, self.load_factor = t1, lf1
             return _Advance(attempt.newton_iterations, attempt.residual_norms, attempt.linear_iterations,
