@@ -53,6 +53,9 @@ class NewtonSolver:
         self.residual_norms: list[float] = []
         self.scale = 0.0  # largest initial ||F|| seen: the load scale that round-off is measured against
         self.fresh_setups = self.reused_solves = 0  # totals of the solver's life (benchmarks report them)
+        # Newton linearisations (tangent + linear solve) of the solver's life, failed tries included: a try
+        # that ends in NaN at its first step counts 0 Newton iterations but cost one of these
+        self.linearisations = 0
         self.stale_failure = False  # the last solve failed with a reused preconditioner: retry it fresh
         self._options, self._tolerances = plan.options, None
         self._create_snes()
@@ -202,6 +205,7 @@ class NewtonSolver:
         the BCs (A is P, or the tangent action, which reads the state just copied in: then P is assembled
         only for a fresh preconditioner)."""
         self._copy_in(x)
+        self.linearisations += 1
         fresh = self._choose_preconditioner()
         if self.action is None or fresh:
             P.zeroEntries()

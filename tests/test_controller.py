@@ -12,8 +12,10 @@ import pytest
 from bone_dolfinx.errors import StepFailure
 from bone_dolfinx.scene.schema import Time
 from bone_dolfinx.stepping.controller import (
+    CAREFUL_RTOL,
     CONTINUATION_RTOL,
     EQUILIBRIUM_DT,
+    LOAD_RTOL,
     Attempt,
     StepController,
     schedule,
@@ -26,10 +28,12 @@ class Relaxation:
         self.rho = 1.0
         self.tries = []  # (t0, t1, load factor) of every attempt
         self.rtols = []  # the Newton tolerance each attempt was asked for (None: the scene's)
+        self.fresh = []  # whether each attempt was asked for a fresh preconditioner
 
-    def attempt(self, t0, t1, load_factor, rtol=None):
+    def attempt(self, t0, t1, load_factor, rtol=None, fresh=False):
         self.tries.append((t0, t1, load_factor))
         self.rtols.append(rtol)
+        self.fresh.append(fresh)
         dt = t1 - t0
         if dt > self.fail_above * (1 + 1e-12):
             return Attempt(ok=False, newton_iterations=3, problem="Newton did not converge (fake)")
@@ -163,37 +167,73 @@ def whole_rho(tm):
     return fake.rho
 
 
-def test_equilibrium_mode_is_the_load_steps_and_one_infinite_step():
-    """time.mode = "equilibrium": the load steps as scheduled (to CONTINUATION_RTOL), then one step of
-    EQUILIBRIUM_DT × dt (to the scene's tolerance), whose implicit-Euler update of the relaxation is ρ_eq to
-    1e-12 (closed form: (ρ + Δt k ρ_eq)/(1 + Δt k))."""
+def test_equilibrium_mode_is_the_load_steps_and_a_pseudo_transient_continuation():
+    """time.mode = "equilibrium": the load steps as scheduled (to LOAD_RTOL), then steps of Δt = dt, 10 dt,
+    100 dt, … (one Newton iteration each: CONTINUATION_RTOL; a fresh preconditioner each) until one changes
+    ρ by at most JUMP_BELOW ρ*, then the rest to EQUILIBRIUM_DT × dt in one (to the scene's tolerance). By
+    hand, with ρ ← (ρ + Δt k ρ_eq)/(1 + Δt k): the load steps give 1 and 4/3, then Δt = 2, 20, 200, 2000
+    change ρ by 0.44, 0.21, 0.011, 5.3e-5 — below 1e-3 —, and the rest ends at ρ_eq to 1e-12."""
     tm = Time(dt=2.0, load_steps=2, hold_steps=50, load_dt_scale=0.25, mode="equilibrium")
     fake = Relaxation()
     results = run(StepController(tm, 4, 1.0, fake))
-    assert [(t1 - t0, lf) for t0, t1, lf in fake.tries] == pytest.approx([(0.5, 0.5), (0.5, 1.0),
-                                                                          (EQUILIBRIUM_DT * 2.0, 1.0)])
-    assert len(results) == 3 and results[-1].cuts == 0
+    dts = [t1 - t0 for t0, t1, _ in fake.tries]
+    assert dts[:6] == pytest.approx([0.5, 0.5, 2.0, 20.0, 200.0, 2000.0])
+    assert len(dts) == 7 and fake.tries[-1][1] == pytest.approx(1.0 + EQUILIBRIUM_DT * 2.0, rel=1e-15)
+    assert [lf for _, _, lf in fake.tries] == [0.5] + [1.0] * 6
+    assert len(results) == 3 and results[-1].cuts == 5  # the continuation's steps: 4 and the rest
     assert fake.rho == pytest.approx(2.0, rel=1e-11)
-    assert fake.rtols == [CONTINUATION_RTOL, CONTINUATION_RTOL, None]  # the answer to the scene's tolerance
+    assert fake.rtols == [LOAD_RTOL] * 2 + [CONTINUATION_RTOL] * 4 + [None]  # the answer: the scene's
+    assert fake.fresh == [False] * 2 + [True] * 5  # the load steps reuse the preconditioner, Δt ≥ dt not
 
 
-def test_equilibrium_step_that_fails_continues_pseudo_transiently():
-    """Where the infinite step fails (here: any step that changes ρ by more than 0.35), the steps are dt,
-    g dt, g² dt, … (g = 10) and the rest in one, each with the usual cuts: from ρ = 4/3 after the load step,
-    Δt = 2 would change ρ by 0.44 and is halved (1 and 1 pass: 5/3, 11/6), then 20, 200, … pass, and the
-    state ends at ρ_eq. The load step and the continuation's steps are asked for CONTINUATION_RTOL, every try
-    that ends at the equilibrium time (the first infinite step, the jump, the last) for the scene's."""
+def test_a_failed_first_continuation_step_goes_on_converged_with_cuts():
+    """Where a step fails (here: any step that changes ρ by more than 0.35): from ρ = 4/3 after the load
+    step, the one-iteration try of Δt = 2 would change ρ by 0.44 and fails; there is no loose step before it
+    to undo, so Δt = 2 is tried again converged (CAREFUL_RTOL) with the usual cuts — halved, 1 and 1 pass:
+    5/3, 11/6 —, then 20, 200, 2000 and the rest; the state ends at ρ_eq."""
     tm = Time(dt=2.0, load_steps=1, hold_steps=0, load_dt_scale=0.25, mode="equilibrium")
     fake = Relaxation(fail_change=0.35)
     results = run(StepController(tm, 4, 1.0, fake))
     tries = [t1 - t0 for t0, t1, _ in fake.tries]
-    assert tries[:5] == pytest.approx([0.5, EQUILIBRIUM_DT * 2.0, 2.0, 1.0, 1.0])
-    assert tries[5:7] == pytest.approx([20.0, 200.0])
+    assert tries[:8] == pytest.approx([0.5, 2.0, 2.0, 1.0, 1.0, 20.0, 200.0, 2000.0]) and len(tries) == 9
     assert results[-1].t == pytest.approx(0.5 + EQUILIBRIUM_DT * 2.0, rel=1e-15)
-    assert len(results) == 2 and results[-1].cuts > 0 and len(tries) < 40
+    assert len(results) == 2 and results[-1].cuts == 5 + 1 + 1  # 5 steps, the failed try, one halving
     assert fake.rho == pytest.approx(2.0, rel=1e-12)
-    t_end = 0.5 + EQUILIBRIUM_DT * 2.0
-    final = [abs(t1 - t_end) <= 1e-15 * t_end for _, t1, _ in fake.tries]
-    assert sum(final) >= 2 and final[-1]
-    assert [r for r, f in zip(fake.rtols, final, strict=True) if f] == [None] * sum(final)
-    assert {r for r, f in zip(fake.rtols, final, strict=True) if not f} == {CONTINUATION_RTOL}
+    assert fake.rtols == [LOAD_RTOL, CONTINUATION_RTOL] + [CAREFUL_RTOL] * 6 + [None]
+    assert not fake.fresh[0] and all(fake.fresh[1:])
+    # the failed loose try's 3 iterations count; the halved try's count as a cut, as in every step
+    assert results[-1].newton_iterations == 3 + 2 * 2 + 3 * 2 + 2
+
+
+class LooseFailure(Relaxation):
+    """Fails the one-iteration (loose) try of one Δt, as Newton from an unconverged iterate may."""
+
+    def __init__(self, fail_dt):
+        super().__init__()
+        self.fail_dt, self.starts = fail_dt, []
+
+    def attempt(self, t0, t1, load_factor, rtol=None, fresh=False):
+        self.starts.append((t0, self.rho))
+        if rtol == CONTINUATION_RTOL and t1 - t0 == pytest.approx(self.fail_dt):
+            self.tries.append((t0, t1, load_factor))
+            self.rtols.append(rtol)
+            self.fresh.append(fresh)
+            return Attempt(ok=False, newton_iterations=1, problem="Newton did not converge (fake)")
+        return super().attempt(t0, t1, load_factor, rtol, fresh)
+
+
+def test_a_failed_loose_step_sends_the_continuation_back_to_its_start():
+    """The loose steps Δt = 2, 20 pass, the loose 200 fails: the state goes back to the start of the
+    continuation (its t and ρ) and it begins again converged: 2, 20, 200, 2000 to CAREFUL_RTOL, then the rest.
+    The undone steps' and the failed try's iterations count."""
+    tm = Time(dt=2.0, load_steps=1, hold_steps=0, load_dt_scale=0.25, mode="equilibrium")
+    fake = LooseFailure(fail_dt=200.0)
+    results = run(StepController(tm, 4, 1.0, fake))
+    tries = [t1 - t0 for t0, t1, _ in fake.tries]
+    assert tries[:8] == pytest.approx([0.5, 2.0, 20.0, 200.0, 2.0, 20.0, 200.0, 2000.0]) and len(tries) == 9
+    assert fake.rtols == [LOAD_RTOL] + [CONTINUATION_RTOL] * 3 + [CAREFUL_RTOL] * 4 + [None]
+    assert fake.starts[4] == fake.starts[1]  # the converged Δt = 2 starts where the loose one did
+    assert fake.starts[1] == (pytest.approx(0.5), pytest.approx(4 / 3))
+    assert fake.rho == pytest.approx(2.0, rel=1e-12)
+    # 2 + 2 (undone) + 1 (failed) + 4 × 2 + 2 (the rest); 5 steps, 2 undone, 1 failed try as cuts
+    assert results[-1].newton_iterations == 15 and results[-1].cuts == 5 + 3

@@ -60,8 +60,10 @@ class StepResult:
 
 
 class Stepper(Protocol):
-    # rtol: a looser Newton tolerance for this try (None: the scene's solver.rtol)
-    def attempt(self, t0: float, t1: float, load_factor: float, rtol: float | None = None) -> Attempt: ...
+    # rtol: a looser Newton tolerance for this try (None: the scene's solver.rtol); fresh: a fresh
+    # preconditioner for its first linear solve (not one reused from a step of another Δt)
+    def attempt(self, t0: float, t1: float, load_factor: float, rtol: float | None = None,
+                fresh: bool = False) -> Attempt: ...
     def snapshot(self) -> Any: ...  # the model's state, to undo an accepted step
     def restore(self, snapshot: Any) -> None: ...
     def max_difference(self, a: Any, b: Any) -> float: ...  # max |a − b| over every value (every rank)
@@ -79,16 +81,21 @@ def schedule(load_steps: int, hold_steps: int, dt: float, load_dt_scale: float =
 
 #: time.mode = "equilibrium": the Δt of the step after the load steps, in units of time.dt (Δt → ∞) ...
 EQUILIBRIUM_DT = 1e12
-#: ... and, if Newton fails on it, the growth of the pseudo-transient continuation that replaces it.
+#: ... reached by a pseudo-transient continuation whose steps grow by this factor (30 and 100 measured on the
+#: 50k humerus: fewer steps, but the last then took 12 and 9 Newton iterations: 24 and 22 in all, not 19) ...
 CONTINUATION_GROWTH = 10.0
-#: ... which tries the rest in one step (once) after a part whose max|Δρ| fell below this fraction of ρ*:
-#: from there on every part cost one Newton iteration (the femur: 8 parts from Δt = 1e6 dt to 1e12 dt).
+#: ... which tries the rest in one step (once) after a part whose max|Δρ| fell below this fraction of ρ*.
 JUMP_BELOW = 1e-3
-#: The load steps and the continuation's steps before the last are converged only to this relative residual
-#: (or the scene's solver.rtol if looser): only the last state is the answer, and the steps before it feed it
-#: through ρ_n, which a step of Δt = 1e12 dt forgets to 1e-12 — the equilibrium is the same to the last step's
-#: tolerance.
-CONTINUATION_RTOL = 1e-3
+#: The continuation's steps are first one Newton iteration each: converged to this relative residual only
+#: (one that halves the residual), as Kelley & Keyes' (1998) pseudo-transient continuation takes them; after
+#: a failed one, to CAREFUL_RTOL; the load steps to LOAD_RTOL (each, or the scene's solver.rtol if looser).
+#: Only the last state is the answer: the steps before it feed it through ρ_n, which a step of Δt = 1e12 dt
+#: forgets to 1e-12, so the equilibrium is the same to the last step's tolerance (docs/benchmarks.md,
+#: "Biological equilibrium": the 50k humerus 34 → 19 Newton iterations, the distance to the time history
+#: unchanged).
+CONTINUATION_RTOL = 0.5
+CAREFUL_RTOL = 1e-3
+LOAD_RTOL = 0.1
 
 
 def equilibrium_schedule(time) -> list:
@@ -160,8 +167,8 @@ class StepController:
         rejected, newton, linear = 0, 0, 0
         while True:
             snap = (self.stepper.snapshot(), self.t, self.load_factor) if control else None
-            if self.equilibrium:  # the load steps only lead to the equilibrium step: CONTINUATION_RTOL
-                result = self._continued(t1) if hold else self._advance(t1, lf1, rtol=CONTINUATION_RTOL)
+            if self.equilibrium:  # the load steps only lead to the equilibrium step: LOAD_RTOL
+                result = self._continued(t1) if hold else self._advance(t1, lf1, rtol=LOAD_RTOL)
             else:
                 result = self._advance(t1, lf1)
             estimate = self._error_estimate(result, t1 - t0) if control else None
@@ -192,10 +199,12 @@ class StepController:
         self.last = out
         return out
 
-    def _advance(self, t1: float, lf1: float, depth: int = 0, rtol: float | None = None):
+    def _advance(self, t1: float, lf1: float, depth: int = 0, rtol: float | None = None,
+                 fresh: bool = False):
         """One try; on failure two half steps, recursively. Returns a StepResult-like record (cuts
-        counted). `rtol`: the tries' Newton tolerance if looser than the scene's."""
-        attempt = self.stepper.attempt(self.t, t1, lf1, rtol)
+        counted). `rtol`: the tries' Newton tolerance if looser than the scene's; `fresh`: each try with a
+        fresh preconditioner."""
+        attempt = self.stepper.attempt(self.t, t1, lf1, rtol, fresh)
         if attempt.ok:
             self.t, self.load_factor = t1, lf1
             return _Advance(attempt.newton_iterations, attempt.residual_norms, attempt.linear_iterations,
@@ -206,8 +215,8 @@ class StepController:
                               f"after {depth} step cuts")
         logger.info("step %d: %s; cutting the step", self.step + 1, attempt.problem)
         t_mid, lf_mid = 0.5 * (self.t + t1), 0.5 * (self.load_factor + lf1)
-        first = self._advance(t_mid, lf_mid, depth + 1, rtol)
-        second = self._advance(t1, lf1, depth + 1, rtol)
+        first = self._advance(t_mid, lf_mid, depth + 1, rtol, fresh)
+        second = self._advance(t1, lf1, depth + 1, rtol, fresh)
         failures = Counter(first.failures) + Counter(second.failures) + Counter({attempt.kind or "other": 1})
         return _Advance(first.newton_iterations + second.newton_iterations, second.residual_norms,
                         first.linear_iterations + second.linear_iterations,
@@ -216,44 +225,62 @@ class StepController:
                         added(first.bound_mass, second.bound_mass))
 
     def _continued(self, t1: float):
-        """The equilibrium step: one try of the whole Δt; if Newton fails on it, pseudo-transient continuation
-        instead of halves — steps of Δt = dt, g dt, g² dt, … (g = CONTINUATION_GROWTH), each with the usual
-        cuts, the last ending at t1; once a step's max|Δρ| ≤ JUMP_BELOW ρ*, one try of the rest (if it fails,
-        the continuation goes on). Every step but the one ending at t1 to CONTINUATION_RTOL only. Its
-        sub-steps count as cuts; a failed try's iterations count."""
-        attempt = self.stepper.attempt(self.t, t1, 1.0)
-        if attempt.ok:
-            self.t, self.load_factor = t1, 1.0
-            return _Advance(attempt.newton_iterations, attempt.residual_norms, attempt.linear_iterations,
-                            attempt.max_density_change, attempt.rate, 0, {}, attempt.density_at_bound,
-                            attempt.bound_mass)
-        logger.info("step %d: %s; pseudo-transient continuation to the equilibrium", self.step + 1,
-                    attempt.problem)
-        parts, dt, tried, jumps = [], self.time.dt, [attempt], 0
+        """The equilibrium step as a pseudo-transient continuation: steps of Δt = dt, g dt, g² dt, …
+        (g = CONTINUATION_GROWTH), the last ending at t1, each with a fresh preconditioner (Δt changes
+        tenfold from one to the next: a preconditioner reused across that failed and was redone on 3 of the
+        50k humerus's 12 steps).
+
+        Each step is first one Newton iteration — CONTINUATION_RTOL, one pseudo-time step per Newton step as
+        in Kelley & Keyes (1998) — without cuts. If such a step fails (the unconverged iterates left Newton's
+        basin: on the 328k humerus CG failed at Δt = 1e4 dt and at every cut; undoing only the loose step
+        before it was not enough there: the converged Δt = 1e3 dt from the loose 100 dt state failed at every
+        cut too), the state goes back to the start of the continuation and it begins again converged
+        (CAREFUL_RTOL), with the usual cuts: the loose steps' iterations are lost, the result is that of the
+        converged continuation. Once a step's max|Δρ| ≤ JUMP_BELOW ρ*, one try of the rest (if it fails, the
+        continuation goes on). The step ending at t1 and the jump to the scene's tolerance. Its steps count
+        as cuts; the iterations of failed tries and of undone steps count.
+
+        Why no try of the whole Δt first (as before 2026-12-25): where it converged it cost as much as the
+        continuation or more (the default humerus phase II 15 Newton iterations against 14, phase III 17
+        against 12, the 328k humerus 19), and where it failed its iterations were lost."""
+        logger.info("step %d: pseudo-transient continuation to the equilibrium", self.step + 1)
+        parts, lost, dt, jumps = [], [], self.time.dt, 0
+        loose, start = True, (self.stepper.snapshot(), self.t)
         while self.t < t1:
             end = t1 if self.t + 2 * dt > t1 else self.t + dt  # the rest in one step rather than a sliver
-            parts.append(self._advance(end, 1.0, rtol=None if end == t1 else CONTINUATION_RTOL))
+            if loose and end < t1:
+                attempt = self.stepper.attempt(self.t, end, 1.0, CONTINUATION_RTOL, True)
+                if not attempt.ok:  # back to the start, and from there converged
+                    lost += [_failed(attempt)] + parts
+                    parts, loose, dt = [], False, self.time.dt
+                    if lost[1:]:
+                        self.stepper.restore(start[0])
+                    self.t = start[1]
+                    logger.info("step %d: %s; the continuation begins again, converged", self.step + 1,
+                                attempt.problem)
+                    continue
+                self.t = end
+                parts.append(_accepted(attempt))
+            else:
+                parts.append(self._advance(end, 1.0, rtol=None if end == t1 else CAREFUL_RTOL, fresh=True))
             logger.info("step %d: continuation to t = %g: %d Newton iterations, %d cuts, max|Δρ| = %.3g",
                         self.step + 1, self.t, parts[-1].newton_iterations, parts[-1].cuts,
                         parts[-1].max_density_change)
             dt *= CONTINUATION_GROWTH
             if self.t < t1 and not jumps and parts[-1].max_density_change <= JUMP_BELOW * self.reference:
-                jumps += 1  # near the steady state: the rest in one try (once), as the first try did
-                jump = self.stepper.attempt(self.t, t1, 1.0)
+                jumps += 1  # near the steady state: the rest in one try (once)
+                jump = self.stepper.attempt(self.t, t1, 1.0, None, True)
                 if jump.ok:
                     self.t = t1
-                    parts.append(_Advance(jump.newton_iterations, jump.residual_norms,
-                                          jump.linear_iterations, jump.max_density_change, jump.rate, 0, {},
-                                          jump.density_at_bound, jump.bound_mass))
+                    parts.append(_accepted(jump))
                 else:
-                    tried.append(jump)
-        failures = sum((Counter(p.failures) for p in parts),
-                       sum((Counter({a.kind or "other": 1}) for a in tried), Counter()))
-        return _Advance(sum(a.newton_iterations for a in tried) + sum(p.newton_iterations for p in parts),
-                        parts[-1].residual_norms, sum(p.linear_iterations for p in parts),
+                    lost.append(_failed(jump))
+        failures = sum((Counter(p.failures) for p in parts + lost), Counter())
+        return _Advance(sum(p.newton_iterations for p in parts + lost), parts[-1].residual_norms,
+                        sum(p.linear_iterations for p in parts + lost),
                         sum(p.max_density_change for p in parts), parts[-1].rate,
-                        len(parts) + sum(p.cuts for p in parts), dict(failures), parts[-1].density_at_bound,
-                        added(*(p.bound_mass for p in parts)))
+                        len(parts) + len(lost) + sum(p.cuts for p in parts), dict(failures),
+                        parts[-1].density_at_bound, added(*(p.bound_mass for p in parts)))
 
     # --- local error control (time.error_tol) ---------------------------------------------------------------
     @property
@@ -288,6 +315,17 @@ def added(*masses):
     """The sum of sub-steps' bound masses; None when no sub-step measured one."""
     known = [m for m in masses if m is not None]
     return sum(known) if known else None
+
+
+def _accepted(a: Attempt) -> "_Advance":
+    return _Advance(a.newton_iterations, a.residual_norms, a.linear_iterations, a.max_density_change, a.rate,
+                    0, {}, a.density_at_bound, a.bound_mass)
+
+
+def _failed(a: Attempt) -> "_Advance":
+    """A failed try as a part that changed nothing: its iterations and its failure count."""
+    return _Advance(a.newton_iterations, a.residual_norms, a.linear_iterations, 0.0, None, 0,
+                    {a.kind or "other": 1}, 0, None)
 
 
 @dataclass

@@ -143,6 +143,9 @@ class Simulation:
                 "loads": [describe(ld, m.ds, self.comm, m.mesh) for ld in m.loads],
                 **({"load_cases": cases} if (cases := m.case_summary()) is not None else {}),
                 "bound_mass": added(*(r.get("bound_mass") for r in self.records)),
+                # tangents built and solved by this process, failed tries included (Newton iterations do
+                # not count a try that ends in NaN at its first step)
+                "linearisations": self.solver.linearisations,
                 "steps": self.records}
 
     # --- the run ----------------------------------------------------------------------------------------

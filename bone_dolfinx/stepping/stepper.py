@@ -28,7 +28,10 @@ class ModelStepper:
         self.predictor.forget()
         self.solver.reset_preconditioner()
 
-    def attempt(self, t0: float, t1: float, load_factor: float, rtol: float | None = None) -> Attempt:
+    def attempt(self, t0: float, t1: float, load_factor: float, rtol: float | None = None,
+                fresh: bool = False) -> Attempt:
+        if fresh:
+            self.solver.reset_preconditioner()
         if rtol is None or rtol <= self.solver.tolerances[0]:
             return self._attempt(t0, t1, load_factor)
         scene = self.solver.tolerances
