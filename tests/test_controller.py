@@ -186,27 +186,25 @@ def test_equilibrium_mode_is_the_load_steps_and_a_pseudo_transient_continuation(
     assert fake.fresh == [False] * 2 + [True] * 5  # the load steps reuse the preconditioner, Δt ≥ dt not
 
 
-def test_a_failed_first_continuation_step_goes_on_converged_with_cuts():
+def test_a_failed_loose_step_is_halved():
     """Where a step fails (here: any step that changes ρ by more than 0.35): from ρ = 4/3 after the load
-    step, the one-iteration try of Δt = 2 would change ρ by 0.44 and fails; there is no loose step before it
-    to undo, so Δt = 2 is tried again converged (CAREFUL_RTOL) with the usual cuts — halved, 1 and 1 pass:
-    5/3, 11/6 —, then 20, 200, 2000 and the rest; the state ends at ρ_eq."""
+    step, the one-iteration try of Δt = 2 would change ρ by 0.44 and fails; its halves pass (5/3, 11/6), then
+    20, 200, 2000 and the rest, all loose; the state ends at ρ_eq."""
     tm = Time(dt=2.0, load_steps=1, hold_steps=0, load_dt_scale=0.25, mode="equilibrium")
     fake = Relaxation(fail_change=0.35)
     results = run(StepController(tm, 4, 1.0, fake))
     tries = [t1 - t0 for t0, t1, _ in fake.tries]
-    assert tries[:8] == pytest.approx([0.5, 2.0, 2.0, 1.0, 1.0, 20.0, 200.0, 2000.0]) and len(tries) == 9
+    assert tries[:7] == pytest.approx([0.5, 2.0, 1.0, 1.0, 20.0, 200.0, 2000.0]) and len(tries) == 8
     assert results[-1].t == pytest.approx(0.5 + EQUILIBRIUM_DT * 2.0, rel=1e-15)
-    assert len(results) == 2 and results[-1].cuts == 5 + 1 + 1  # 5 steps, the failed try, one halving
+    assert len(results) == 2 and results[-1].cuts == 7  # every try of the continuation, the failed one too
     assert fake.rho == pytest.approx(2.0, rel=1e-12)
-    assert fake.rtols == [LOAD_RTOL, CONTINUATION_RTOL] + [CAREFUL_RTOL] * 6 + [None]
+    assert fake.rtols == [LOAD_RTOL] + [CONTINUATION_RTOL] * 6 + [None]
     assert not fake.fresh[0] and all(fake.fresh[1:])
-    # the failed loose try's 3 iterations count; the halved try's count as a cut, as in every step
-    assert results[-1].newton_iterations == 3 + 2 * 2 + 3 * 2 + 2
+    assert results[-1].newton_iterations == 3 + 5 * 2 + 2  # the failed try's iterations count
 
 
 class LooseFailure(Relaxation):
-    """Fails the one-iteration (loose) try of one Δt, as Newton from an unconverged iterate may."""
+    """Fails every one-iteration (loose) try of a Δt ≥ fail_dt, as Newton from an unconverged iterate may."""
 
     def __init__(self, fail_dt):
         super().__init__()
@@ -214,7 +212,7 @@ class LooseFailure(Relaxation):
 
     def attempt(self, t0, t1, load_factor, rtol=None, fresh=False):
         self.starts.append((t0, self.rho))
-        if rtol == CONTINUATION_RTOL and t1 - t0 == pytest.approx(self.fail_dt):
+        if rtol == CONTINUATION_RTOL and t1 - t0 >= self.fail_dt * (1 - 1e-12):
             self.tries.append((t0, t1, load_factor))
             self.rtols.append(rtol)
             self.fresh.append(fresh)
@@ -223,17 +221,18 @@ class LooseFailure(Relaxation):
 
 
 def test_a_failed_loose_step_sends_the_continuation_back_to_its_start():
-    """The loose steps Δt = 2, 20 pass, the loose 200 fails: the state goes back to the start of the
-    continuation (its t and ρ) and it begins again converged: 2, 20, 200, 2000 to CAREFUL_RTOL, then the rest.
-    The undone steps' and the failed try's iterations count."""
+    """The loose steps Δt = 2, 20 pass, the loose 200 fails and so does its first half: the state goes back
+    to the start of the continuation (its t and ρ) and it begins again converged: 2, 20, 200, 2000 to
+    CAREFUL_RTOL, then the rest. The undone steps' and the failed tries' iterations count."""
     tm = Time(dt=2.0, load_steps=1, hold_steps=0, load_dt_scale=0.25, mode="equilibrium")
-    fake = LooseFailure(fail_dt=200.0)
+    fake = LooseFailure(fail_dt=100.0)
     results = run(StepController(tm, 4, 1.0, fake))
     tries = [t1 - t0 for t0, t1, _ in fake.tries]
-    assert tries[:8] == pytest.approx([0.5, 2.0, 20.0, 200.0, 2.0, 20.0, 200.0, 2000.0]) and len(tries) == 9
-    assert fake.rtols == [LOAD_RTOL] + [CONTINUATION_RTOL] * 3 + [CAREFUL_RTOL] * 4 + [None]
-    assert fake.starts[4] == fake.starts[1]  # the converged Δt = 2 starts where the loose one did
+    assert tries[:9] == pytest.approx([0.5, 2.0, 20.0, 200.0, 100.0, 2.0, 20.0, 200.0, 2000.0])
+    assert len(tries) == 10
+    assert fake.rtols == [LOAD_RTOL] + [CONTINUATION_RTOL] * 4 + [CAREFUL_RTOL] * 4 + [None]
+    assert fake.starts[5] == fake.starts[1]  # the converged Δt = 2 starts where the loose one did
     assert fake.starts[1] == (pytest.approx(0.5), pytest.approx(4 / 3))
     assert fake.rho == pytest.approx(2.0, rel=1e-12)
-    # 2 + 2 (undone) + 1 (failed) + 4 × 2 + 2 (the rest); 5 steps, 2 undone, 1 failed try as cuts
-    assert results[-1].newton_iterations == 15 and results[-1].cuts == 5 + 3
+    # 2 + 2 (undone) + 1 + 1 (failed) + 4 × 2 + 2 (the rest); 5 steps, 2 undone, 2 failed tries as cuts
+    assert results[-1].newton_iterations == 16 and results[-1].cuts == 5 + 4

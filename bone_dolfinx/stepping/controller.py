@@ -96,6 +96,9 @@ JUMP_BELOW = 1e-3
 CONTINUATION_RTOL = 0.5
 CAREFUL_RTOL = 1e-3
 LOAD_RTOL = 0.1
+#: A one-iteration continuation step that fails is halved this many times before the continuation falls back
+#: (the femur's Δt = 100 dt fails with NaN and its halves pass; the 328k humerus's 1e4 dt fails at any Δt).
+LOOSE_HALVINGS = 1
 
 
 def equilibrium_schedule(time) -> list:
@@ -231,7 +234,7 @@ class StepController:
         50k humerus's 12 steps).
 
         Each step is first one Newton iteration — CONTINUATION_RTOL, one pseudo-time step per Newton step as
-        in Kelley & Keyes (1998) — without cuts. If such a step fails (the unconverged iterates left Newton's
+        in Kelley & Keyes (1998) —, halved LOOSE_HALVINGS times at most. If such a step fails (the unconverged iterates left Newton's
         basin: on the 328k humerus CG failed at Δt = 1e4 dt and at every cut; undoing only the loose step
         before it was not enough there: the converged Δt = 1e3 dt from the loose 100 dt state failed at every
         cut too), the state goes back to the start of the continuation and it begins again converged
@@ -249,18 +252,16 @@ class StepController:
         while self.t < t1:
             end = t1 if self.t + 2 * dt > t1 else self.t + dt  # the rest in one step rather than a sliver
             if loose and end < t1:
-                attempt = self.stepper.attempt(self.t, end, 1.0, CONTINUATION_RTOL, True)
-                if not attempt.ok:  # back to the start, and from there converged
-                    lost += [_failed(attempt)] + parts
+                ok, tries = self._loose(end, LOOSE_HALVINGS)
+                if not ok:  # back to the start, and from there converged
+                    lost += parts + tries
                     parts, loose, dt = [], False, self.time.dt
-                    if lost[1:]:
-                        self.stepper.restore(start[0])
+                    self.stepper.restore(start[0])
                     self.t = start[1]
-                    logger.info("step %d: %s; the continuation begins again, converged", self.step + 1,
-                                attempt.problem)
+                    logger.info("step %d: a one-iteration continuation step failed; the continuation "
+                                "begins again, converged", self.step + 1)
                     continue
-                self.t = end
-                parts.append(_accepted(attempt))
+                parts += tries
             else:
                 parts.append(self._advance(end, 1.0, rtol=None if end == t1 else CAREFUL_RTOL, fresh=True))
             logger.info("step %d: continuation to t = %g: %d Newton iterations, %d cuts, max|Δρ| = %.3g",
@@ -281,6 +282,21 @@ class StepController:
                         sum(p.max_density_change for p in parts), parts[-1].rate,
                         len(parts) + len(lost) + sum(p.cuts for p in parts), dict(failures),
                         parts[-1].density_at_bound, added(*(p.bound_mass for p in parts)))
+
+    def _loose(self, end: float, halvings: int) -> tuple[bool, list]:
+        """A loose continuation step to `end` (CONTINUATION_RTOL, fresh preconditioner); if it fails, its two
+        halves, `halvings` times deep. Returns whether it reached `end`, and every try as a part."""
+        attempt = self.stepper.attempt(self.t, end, 1.0, CONTINUATION_RTOL, True)
+        if attempt.ok:
+            self.t = end
+            return True, [_accepted(attempt)]
+        if halvings == 0:
+            return False, [_failed(attempt)]
+        ok, first = self._loose(0.5 * (self.t + end), halvings - 1)
+        if not ok:
+            return False, [_failed(attempt)] + first
+        ok, second = self._loose(end, halvings - 1)
+        return ok, [_failed(attempt)] + first + second
 
     # --- local error control (time.error_tol) ---------------------------------------------------------------
     @property
