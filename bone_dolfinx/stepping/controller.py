@@ -234,18 +234,20 @@ class StepController:
         50k humerus's 12 steps).
 
         Each step is first one Newton iteration — CONTINUATION_RTOL, one pseudo-time step per Newton step as
-        in Kelley & Keyes (1998) —, halved LOOSE_HALVINGS times at most. If such a step fails (the unconverged iterates left Newton's
-        basin: on the 328k humerus CG failed at Δt = 1e4 dt and at every cut; undoing only the loose step
-        before it was not enough there: the converged Δt = 1e3 dt from the loose 100 dt state failed at every
-        cut too), the state goes back to the start of the continuation and it begins again converged
-        (CAREFUL_RTOL), with the usual cuts: the loose steps' iterations are lost, the result is that of the
-        converged continuation. Once a step's max|Δρ| ≤ JUMP_BELOW ρ*, one try of the rest (if it fails, the
-        continuation goes on). The step ending at t1 and the jump to the scene's tolerance. Its steps count
-        as cuts; the iterations of failed tries and of undone steps count.
+        in Kelley & Keyes (1998) —, halved LOOSE_HALVINGS times at most. If such a step fails (the
+        unconverged iterates left Newton's basin: on the 328k humerus CG failed at Δt = 1e4 dt and at every
+        cut; undoing only the loose step before it was not enough there: the converged Δt = 1e3 dt from the
+        loose 100 dt state failed at every cut too), the state goes back to the start of the continuation
+        and it begins again converged (CAREFUL_RTOL), with the usual cuts: the loose steps' iterations are
+        lost, the result is that of the converged continuation. Once a step's max|Δρ| ≤ JUMP_BELOW ρ*, one
+        try of the rest (if it fails, the continuation goes on). The step ending at t1 and the jump to the
+        scene's tolerance. Its steps count as cuts; the iterations of failed tries and of undone steps count.
 
-        Why no try of the whole Δt first (as before 2026-12-25): where it converged it cost as much as the
-        continuation or more (the default humerus phase II 15 Newton iterations against 14, phase III 17
-        against 12, the 328k humerus 19), and where it failed its iterations were lost."""
+        Why no try of the whole Δt first (as before 2026-12-25): where it converged it cost about as much as
+        the continuation on the default humerus (phase II 15 Newton iterations against 14, phase III 17
+        against 12) and less once on the 328k humerus (19 against the fallen-back continuation's 26), and
+        where it failed (the 50k humerus, the femur, the 328k humerus the day before) its iterations were
+        lost: docs/benchmarks.md."""
         logger.info("step %d: pseudo-transient continuation to the equilibrium", self.step + 1)
         parts, lost, dt, jumps = [], [], self.time.dt, 0
         loose, start = True, (self.stepper.snapshot(), self.t)
