@@ -10,8 +10,12 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+
+from bone_dolfinx.errors import SceneError
+from bone_dolfinx.scene import load_scene
 
 BAR = """name = "bar"
 [mesh]
@@ -274,3 +278,21 @@ def test_restart_without_checkpoint_exits_2(tmp_path):
     assert sorted(os.listdir(done)) == files
     proc = run_cli(["scene.toml", "--restart", str(done)], cwd=tmp_path)
     assert proc.returncode == 2 and "--restart DIR takes no scene" in proc.stderr
+
+
+@pytest.mark.parametrize("key, value, count", [
+    ("muscles.phase", [1.0] * 100_000, "100000 items"),  # the fuzzer's find: the message quoted all of it
+    ("muscles.phase", ["II"] * 50, "50 items"),
+    ("muscles.phase", "IV" * 5_000, "10000 characters"),
+    ("muscles.weights", [1.0] * 5_000, "5000 items"),
+], ids=["phase-100k-numbers", "phase-50-repeated", "phase-long-string", "weights-5000"])
+def test_a_long_bad_value_is_quoted_short(key, value, count):
+    """A refusal quotes the value it refuses on one short line, however long the value."""
+    sets = [f"{key}={json.dumps(value)}"]
+    if key == "muscles.weights":
+        sets.append('muscles.phase=["II", "III"]')
+    with pytest.raises(SceneError) as e:
+        load_scene(Path(__file__).parent.parent / "scenes" / "humerus_serve.toml", sets)
+    msg = str(e.value)
+    assert msg.startswith(f"'{key}' = ") and count in msg, msg
+    assert "\n" not in msg and len(msg) <= 200, len(msg)

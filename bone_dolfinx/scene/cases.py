@@ -9,7 +9,7 @@ import dataclasses
 import re
 
 from bone_dolfinx import muscles as table
-from bone_dolfinx.errors import SceneError
+from bone_dolfinx.errors import SceneError, shown
 from bone_dolfinx.scene.schema import LoadCase, Muscles
 
 __all__ = ["build_muscles", "build_load_cases", "check_plane", "check_cases"]
@@ -22,13 +22,13 @@ def build_muscles(raw, check_table) -> Muscles:
     mus = Muscles(**check_table(raw, Muscles, "muscles."))
     phases = table.PHASES
     if isinstance(mus.phase, str) and mus.phase not in phases:
-        raise SceneError(f"'muscles.phase' = {mus.phase!r}: expected one of {', '.join(phases)} "
+        raise SceneError(f"'muscles.phase' = {shown(mus.phase)}: expected one of {', '.join(phases)} "
                          "or a list of them")
     if isinstance(mus.phase, tuple):
         ok = bool(mus.phase) and all(isinstance(p, str) and p in phases for p in mus.phase) \
             and len(set(mus.phase)) == len(mus.phase)
         if not ok:
-            raise SceneError(f"'muscles.phase' = {list(mus.phase)}: expected a list of distinct phases "
+            raise SceneError(f"'muscles.phase' = {shown(mus.phase)}: expected a list of distinct phases "
                              f"({', '.join(phases)})")
     if mus.weights is not None:
         if not isinstance(mus.phase, tuple):
@@ -36,7 +36,7 @@ def build_muscles(raw, check_table) -> Muscles:
         w = mus.weights
         if len(w) != len(mus.phase) or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
                                                  and x > 0 for x in w):
-            raise SceneError(f"'muscles.weights' = {list(w)}: expected {len(mus.phase)} positive numbers "
+            raise SceneError(f"'muscles.weights' = {shown(w)}: expected {len(mus.phase)} positive numbers "
                              "(cycles per day, one per phase)")
         mus = dataclasses.replace(mus, weights=tuple(float(x) for x in w))
     return mus
@@ -57,8 +57,8 @@ def build_load_cases(raw: dict, d: int, check_table, build_loads, build_fixes) -
         where = f"load_case[{i}]."
         case = LoadCase(**check_table(item, LoadCase, where))
         if not NAME.match(case.name) or case.name in names:
-            raise SceneError(f"'{where}name' = {case.name!r}: expected a unique name of letters, digits, "
-                             "_ . -")
+            raise SceneError(f"'{where}name' = {shown(case.name)}: expected a unique name of letters, "
+                             "digits, _ . -")
         names.add(case.name)
         if not case.weight > 0:
             raise SceneError(f"'{where}weight' = {case.weight}: expected a positive number (cycles per day)")
@@ -98,7 +98,7 @@ def check_cases(load_cases, mus: Muscles, density) -> None:
     names = [c.name for c in load_cases] or ([f"phase{p}" for p in mus.phase] if isinstance(mus.phase, tuple)
                                              else [])
     if density.reference_case is not None and density.reference_case not in names:
-        raise SceneError(f"'density.reference_case' = {density.reference_case!r}: expected the name of a "
-                         f"load case ({', '.join(names) or 'this scene has none'})")
+        raise SceneError(f"'density.reference_case' = {shown(density.reference_case)}: expected the name "
+                         f"of a load case ({', '.join(names) or 'this scene has none'})")
     if (load_cases or isinstance(mus.phase, tuple)) and density.nodal:
         raise SceneError("'load_case': load cases need the quadrature density (density.flux = 0)")
