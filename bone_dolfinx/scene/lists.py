@@ -72,11 +72,11 @@ def _traction(value, where: str, d: int) -> tuple:
             try:
                 out.append(parse(v, variables_for(d)).text)
             except ExpressionError as e:
-                raise SceneError(f"'{where}[{c}]' = {v!r}: {e}") from None
+                raise SceneError(f"'{where}[{c}]' = {shown(v)}: {e}") from None
         elif isinstance(v, NUMBER) and not isinstance(v, bool) and math.isfinite(v):
             out.append(float(v))
         else:
-            raise SceneError(f"'{where}[{c}]' = {v!r}: expected a number or an expression string")
+            raise SceneError(f"'{where}[{c}]' = {shown(v)}: expected a number or an expression string")
     return tuple(out)
 
 
