@@ -28,6 +28,8 @@ def test_bar_equals_the_closed_form_equilibrium(d):
     assert last["density"]["max"] == pytest.approx(rho, rel=1e-10)
     assert last["probes"]["tip"][0] == pytest.approx(10.0 * (a - 1.0), rel=1e-9)
     assert len(summary["steps"]) == 3 and "biological equilibrium" in summary["message"]
+    # no try failed here: every tangent built and solved is one counted Newton iteration
+    assert summary["linearisations"] == sum(s["newton_iterations"] for s in summary["steps"])
 
 
 def two_case_equilibrium(d, t1, t2, w1, w2, ref=1.0, psi_s=0.01, n=2.0, m=3.0):
