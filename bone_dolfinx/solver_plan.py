@@ -115,7 +115,11 @@ def plan_solver(model, sol) -> SolverPlan:
     case_blocks = K if model.dim == 3 and sol.operator == "auto" else 0
     # reuse: measured (and on) for MUMPS behind GMRES and CG + GAMG, not for the nodal density's fieldsplit
     reuse = 0 if model.blocks else sol.reuse_preconditioner
-    options = default_parameters(ndofs, sol.linear, sol.lu_threshold, symmetric=model.symmetric,
+    # time.mode = "equilibrium": the continuation's one-iteration steps leave unconverged states whose tangent
+    # CG could not solve (the 328k humerus: CG diverged at Δt = 1e4 dt and at every cut, and the continuation
+    # fell back to converged steps: 34 Newton iterations); GMRES carried it through (26): docs/benchmarks.md
+    symmetric = model.symmetric and model.scene.time.mode != "equilibrium"
+    options = default_parameters(ndofs, sol.linear, sol.lu_threshold, symmetric=symmetric,
                                  blocks=model.blocks, case_blocks=case_blocks, reuse=reuse) | sol.petsc
     bounds = model.variable_bounds()
     if bounds is not None:  # the reduced-space VI Newton solves on the inactive set: no fixed field split

@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 from bone_dolfinx.scene import from_dict
-from bone_dolfinx.stepping import run_scene
+from bone_dolfinx.stepping import Simulation, run_scene
 
 
-def cantilever(linear):
+def cantilever(linear, **time):
     return from_dict({
         "name": f"cantilever_{linear}",
         "mesh": {"shape": "box", "size": [10.0, 1.0, 1.0], "cells": [20, 2, 2]},
-        "time": {"dt": 5.0, "load_steps": 2, "hold_steps": 2},
+        "time": {"dt": 5.0, "load_steps": 2, "hold_steps": 2, **time},
         "fix": [{"on": "xmin"}],
         "load": [{"on": "xmax", "traction": [0.0, -0.05, 0.0]}],
         "probe": [{"name": "tip", "point": [10.0, 0.5, 0.5]}],
@@ -43,3 +43,21 @@ def test_gamg_equals_lu():
     assert ks, r
     orders = [np.log(r[k + 1]) / np.log(r[k]) for k in ks]
     assert max(orders) > 1.8, (r, orders, MPI.COMM_WORLD.size)
+
+
+@pytest.mark.mpi
+def test_the_equilibrium_mode_solves_with_gmres_to_the_lu_result():
+    """time.mode = "equilibrium" on the iterative path: GMRES (not CG: an unconverged continuation state's
+    tangent may be indefinite), and the LU equilibrium to 1e-9."""
+    runs = {}
+    for linear in ("lu", "gamg"):
+        sim = Simulation(cantilever(linear, mode="equilibrium"))
+        try:
+            runs[linear] = (sim.run(), sim.solver.snes.getKSP().getType())
+        finally:
+            sim.solver.destroy()
+    (lu, _), (gamg, ksp) = runs["lu"], runs["gamg"]
+    assert ksp == "gmres"
+    assert gamg["steps"][-1]["density"]["mean"] == pytest.approx(lu["steps"][-1]["density"]["mean"], rel=1e-9)
+    assert gamg["steps"][-1]["density"]["max"] == pytest.approx(lu["steps"][-1]["density"]["max"], rel=1e-9)
+    assert lu["steps"][-1]["density"]["max"] - lu["steps"][-1]["density"]["min"] > 0.05
