@@ -38,8 +38,11 @@ KEYS = {name: list(cls.__dataclass_fields__) for name, cls in {**SECTIONS, **LIS
 TOP = ["name", "preset", "source", *SECTIONS, *LISTS]
 
 
-def fuzz_settings(n: int, deadline_ms: int = 2000):
-    """Reproducible (derandomized, no example database), n examples, a deadline per example."""
+def fuzz_settings(n: int, deadline_ms: int | None = None):
+    """Derandomized, no example database, n examples; no deadline by default: a deadline is a timing
+    assertion, and one example (a 12 MB fuzzed scene file) took 2.3 s of a 2 s deadline in a clean-clone run
+    on a 2-core machine. (Derandomized does not make two runs draw the same examples here: a clean clone drew
+    ones the checkout had not, e.g. the 100 000-item muscles.phase of tests/test_scene_errors.py.)"""
     return settings(max_examples=n, deadline=deadline_ms, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
                     print_blob=False)

@@ -218,7 +218,7 @@ def damage(draw, runs: Path, work: Path):
     return kind, run
 
 
-@fuzz.fuzz_settings(60, deadline_ms=10_000)
+@fuzz.fuzz_settings(60)
 @given(data=st.data())
 def test_fuzzed_restart_directories_restore_or_give_one_line(data, runs, simulation, tmp_path_factory):
     from bone_dolfinx import checkpoint
