@@ -23,7 +23,7 @@ import dolfinx.fem as fem
 import numpy as np
 import ufl
 
-from bone_dolfinx.errors import SceneError
+from bone_dolfinx.errors import SceneError, shown
 from bone_dolfinx.pressure import distributed_pressure
 from bone_dolfinx.scene.expression import evaluate, parse, variables_for
 
@@ -63,7 +63,7 @@ def region_tag(geometry, name: str, where: str) -> int:
     if name not in regions:
         close = difflib.get_close_matches(name, list(regions), n=1)
         hint = f" (did you mean '{close[0]}'?)" if close else ""
-        raise SceneError(f"'{where}' = {name!r}: unknown boundary{hint}; expected one of "
+        raise SceneError(f"'{where}' = {shown(name)}: unknown boundary{hint}; expected one of "
                          f"{', '.join(regions) or '(none: this mesh has no named boundaries)'}")
     return regions[name]
 
