@@ -103,7 +103,7 @@ def main():
         steps = summary["steps"]
         out[name] = {"status": summary["status"], "dofs": summary["dofs"], "steps": len(steps),
                      "newton": sum(s["newton_iterations"] for s in steps), "wall_s": wall,
-                     "linearisations": sim.solver.linearisations,  # failed tries' included
+                     "linearisations": summary["linearisations"],  # failed tries' included
                      "cuts": sum(s["cuts"] for s in steps), "message": summary["message"]}
     for name, sim in runs.items():
         out[name]["l2_to_equilibrium"] = l2_distance(sim, runs["equilibrium"])

@@ -210,9 +210,7 @@ class StepController:
         attempt = self.stepper.attempt(self.t, t1, lf1, rtol, fresh)
         if attempt.ok:
             self.t, self.load_factor = t1, lf1
-            return _Advance(attempt.newton_iterations, attempt.residual_norms, attempt.linear_iterations,
-                            attempt.max_density_change, attempt.rate, 0, {}, attempt.density_at_bound,
-                            attempt.bound_mass)
+            return _accepted(attempt)
         if depth >= self.max_cuts:
             raise StepFailure(f"step {self.step + 1} (t = {t1:g}): {attempt.problem} "
                               f"after {depth} step cuts")
