@@ -5,6 +5,7 @@ Under BONE_DOLFINX_ENV=next (docker/run's Debian sid environment, make test-next
 with docker/packages-next.txt and dolfinx 0.10 or newer."""
 
 import importlib
+import json
 import os
 import re
 import subprocess
@@ -148,6 +149,20 @@ def test_jit_cache_is_hit_by_another_process(tmp_path):
     second = compile_in_subprocess()
     assert second.returncode == 0, second.stderr
     assert count_files(cache) == after_first, "the second process compiled the form again"
+
+
+def test_forms_compile_with_the_repositorys_jit_options():
+    """docker/run binds docker/dolfinx_jit_options.json where dolfinx reads it: forms compile at -O1 (a cold
+    make test's compilation about halved, the kernels as fast: docs/environment.md#test-times) and wait up to
+    600 s for another process compiling the same form. A host without that file (native mode) is skipped."""
+    import dolfinx.jit
+
+    config = Path(os.environ.get("XDG_CONFIG_HOME", Path.home() / ".config"))
+    if not (config / "dolfinx" / "dolfinx_jit_options.json").exists():
+        pytest.skip("no dolfinx_jit_options.json in this environment (not docker/run)")
+    wanted = json.loads((REPO / "docker" / "dolfinx_jit_options.json").read_text())
+    options = dolfinx.jit.get_options()
+    assert {key: options[key] for key in wanted} == wanted
 
 
 @pytest.mark.mpi
