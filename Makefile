@@ -10,10 +10,13 @@ PYTEST := python3 -m pytest -q
 
 test: test-serial test-mpi test-launcher
 
-# On every core (pytest-xdist, -n auto), whole files to a worker (--dist loadfile: a file's module fixtures are
-# built once, and its tests share their compiled forms); docs/environment.md#test-times.
+# One pytest-xdist worker more than there are cores: with one a core, 10 % of the cores' time idled (tests that
+# wait on a subprocess, a lock or a stalled rank), with one more 1 %: 148 -> 130 s warm on 2 cores. Whole files
+# to a worker (--dist loadfile: a file's module fixtures are built once, and its tests share their compiled
+# forms); docs/environment.md#test-times.  WORKERS=N to choose.
+WORKERS ?= $(shell echo $$(( $$(nproc) + 1 )))
 test-serial:
-	$(RUN) $(PYTEST) -p no:cacheprovider -n auto --dist loadfile -m "not slow" tests
+	$(RUN) $(PYTEST) -p no:cacheprovider -n $(WORKERS) --dist loadfile -m "not slow" tests
 
 # Tests marked "mpi" again under 2 ranks.  pytest exits 5 when it collects no test: not a failure.
 test-mpi:
