@@ -152,10 +152,10 @@ def test_jit_cache_is_hit_by_another_process(tmp_path):
 
 
 def test_forms_compile_with_the_repositorys_jit_options():
-    """docker/run binds docker/dolfinx_jit_options.json where dolfinx reads it: forms compile at -O1 (the largest
-    forms' compilation about halved, a cold serial suite 0.85 of -O2's time, the kernels as fast:
-    docs/environment.md#test-times) and wait up to
-    600 s for another process compiling the same form. A host without that file (native mode) is skipped."""
+    """docker/run binds docker/dolfinx_jit_options.json where dolfinx reads it: forms compile at -O1
+    (the largest forms' compilation about halved, a cold serial suite 0.85 of -O2's time, the kernels as
+    fast: docs/environment.md#test-times) and wait up to 600 s for another process compiling the same
+    form. A host without that file (native mode) is skipped."""
     import dolfinx.jit
 
     config = Path(os.environ.get("XDG_CONFIG_HOME", Path.home() / ".config"))
