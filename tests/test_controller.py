@@ -82,7 +82,8 @@ def test_a_step_that_fails_above_a_dt_is_cut_into_halves():
     assert r.cuts == 3 and r.t == 1.0 and r.dt == 1.0 and r.load_factor == 1.0
     ok = [(t0, t1, lf) for t0, t1, lf in fake.tries if t1 - t0 < 0.3]
     assert ok == [(0.0, 0.25, 0.25), (0.25, 0.5, 0.5), (0.5, 0.75, 0.75), (0.75, 1.0, 1.0)]
-    assert r.newton_iterations == 4 * 2  # the accepted sub-steps' iterations (failed tries count in cuts)
+    # every try's iterations: the four accepted quarters' and the three failed tries' (Δt 1, 0.5, 0.5)
+    assert r.newton_iterations == 4 * 2 + 3 * 3 and r.linear_iterations == 4 * 1
     exact = 1.0
     for _, _, lf in ok:  # the same four implicit Euler steps, done by hand
         exact = (exact + 0.25 * lf * 2.0) / 1.25

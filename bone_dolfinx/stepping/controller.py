@@ -46,9 +46,9 @@ class StepResult:
     t: float
     dt: float
     load_factor: float
-    newton_iterations: int
+    newton_iterations: int  # every Newton iteration of the step: failed, cut and rejected tries included
     residual_norms: list
-    linear_iterations: int
+    linear_iterations: int  # the same, of the linear solver
     max_density_change: float
     cuts: int
     rate: Any = None
@@ -218,12 +218,7 @@ class StepController:
         t_mid, lf_mid = 0.5 * (self.t + t1), 0.5 * (self.load_factor + lf1)
         first = self._advance(t_mid, lf_mid, depth + 1, rtol, fresh)
         second = self._advance(t1, lf1, depth + 1, rtol, fresh)
-        failures = Counter(first.failures) + Counter(second.failures) + Counter({attempt.kind or "other": 1})
-        return _Advance(first.newton_iterations + second.newton_iterations, second.residual_norms,
-                        first.linear_iterations + second.linear_iterations,
-                        first.max_density_change + second.max_density_change, second.rate,
-                        1 + first.cuts + second.cuts, dict(failures), second.density_at_bound,
-                        added(first.bound_mass, second.bound_mass))
+        return _combined([first, second], lost=[_failed(attempt)], cuts=1 + first.cuts + second.cuts)
 
     def _continued(self, t1: float):
         """The equilibrium step as a pseudo-transient continuation: steps of Δt = dt, g dt, g² dt, …
@@ -276,12 +271,7 @@ class StepController:
                     parts.append(_accepted(jump))
                 else:
                     lost.append(_failed(jump))
-        failures = sum((Counter(p.failures) for p in parts + lost), Counter())
-        return _Advance(sum(p.newton_iterations for p in parts + lost), parts[-1].residual_norms,
-                        sum(p.linear_iterations for p in parts + lost),
-                        sum(p.max_density_change for p in parts), parts[-1].rate,
-                        len(parts) + len(lost) + sum(p.cuts for p in parts), dict(failures),
-                        parts[-1].density_at_bound, added(*(p.bound_mass for p in parts)))
+        return _combined(parts, lost, cuts=len(parts) + len(lost) + sum(p.cuts for p in parts + lost))
 
     def _loose(self, end: float, halvings: int) -> tuple[bool, list]:
         """A loose continuation step to `end` (CONTINUATION_RTOL, fresh preconditioner); if it fails, its two
@@ -336,6 +326,17 @@ def added(*masses):
 def _accepted(a: Attempt) -> "_Advance":
     return _Advance(a.newton_iterations, a.residual_norms, a.linear_iterations, a.max_density_change, a.rate,
                     0, {}, a.density_at_bound, a.bound_mass)
+
+
+def _combined(parts: list, lost: list, cuts: int) -> "_Advance":
+    """One step made of accepted `parts` (in order) and `lost` tries (failed, or undone): every try's Newton
+    and linear iterations and failures count (the work done); the density change, bound mass and end state
+    are the accepted parts'."""
+    last = parts[-1]
+    failures = sum((Counter(p.failures) for p in parts + lost), Counter())
+    return _Advance(sum(p.newton_iterations for p in parts + lost), last.residual_norms,
+                    sum(p.linear_iterations for p in parts + lost), sum(p.max_density_change for p in parts),
+                    last.rate, cuts, dict(failures), last.density_at_bound, added(*(p.bound_mass for p in parts)))
 
 
 def _failed(a: Attempt) -> "_Advance":
