@@ -336,7 +336,8 @@ def _combined(parts: list, lost: list, cuts: int) -> "_Advance":
     failures = sum((Counter(p.failures) for p in parts + lost), Counter())
     return _Advance(sum(p.newton_iterations for p in parts + lost), last.residual_norms,
                     sum(p.linear_iterations for p in parts + lost), sum(p.max_density_change for p in parts),
-                    last.rate, cuts, dict(failures), last.density_at_bound, added(*(p.bound_mass for p in parts)))
+                    last.rate, cuts, dict(failures), last.density_at_bound,
+                    added(*(p.bound_mass for p in parts)))
 
 
 def _failed(a: Attempt) -> "_Advance":
