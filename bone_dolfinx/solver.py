@@ -48,6 +48,7 @@ class NewtonSolver:
         self.before_residual = before_residual
         self.A = dolfinx.fem.petsc.create_matrix(self.J_form)
         self.action = TangentAction(J, u, bcs) if plan.action else None
+        self.case_operator = plan.case_operator  # solver.operator = "factored": operator and preconditioner
         if plan.near_nullspace is not None:
             self.A.setNearNullSpace(plan.near_nullspace)
         self.residual_norms: list[float] = []
@@ -67,7 +68,10 @@ class NewtonSolver:
         snes = PETSc.SNES().create(self.u.function_space.mesh.comm)
         snes.setOptionsPrefix(PREFIX)
         snes.setFunction(self.form_residual, self.b)
-        snes.setJacobian(self.form_jacobian, self.A if self.action is None else self.action.mat, self.A)
+        if self.case_operator is not None:  # its shell is operator and preconditioning matrix (unused)
+            snes.setJacobian(self.form_jacobian, self.case_operator.mat, self.case_operator.mat)
+        else:
+            snes.setJacobian(self.form_jacobian, self.A if self.action is None else self.action.mat, self.A)
         snes.setMonitor(lambda _snes, _it, norm: self.residual_norms.append(float(norm)))
         snes.setConvergenceTest(self._converged)
         self.snes = snes
@@ -79,6 +83,10 @@ class NewtonSolver:
                 if nullspace is not None:  # PCFieldSplit gives it to the block's matrix (and so to GAMG)
                     index_set.compose("nearnullspace", nullspace)
         self.set_options(self._options)
+        if self.case_operator is not None:
+            pc = snes.getKSP().getPC()
+            pc.setType(PETSc.PC.Type.PYTHON)
+            pc.setPythonContext(self.case_operator)
         if self.bounds is not None:
             snes.setVariableBounds(*self.bounds)
             snes.setConvergenceTest(self._converged)  # the VI type installs its own test: ours again
@@ -207,6 +215,11 @@ class NewtonSolver:
         self._copy_in(x)
         self.linearisations += 1
         fresh = self._choose_preconditioner()
+        if self.case_operator is not None:  # its matrices at the state just copied in; the coupled one never
+            self.case_operator.refresh()
+            if fresh:
+                self.case_operator.setup_preconditioner()
+            return
         if self.action is None or fresh:
             P.zeroEntries()
             dolfinx.fem.petsc.assemble_matrix(P, self.J_form, bcs=self.bcs)
@@ -272,8 +285,15 @@ class NewtonSolver:
         finite = bool(norms) and all(np.isfinite(norms))
         converged = reason > 0 and finite
         name = names.get(reason, str(reason))
-        if reason == PETSc.SNES.ConvergedReason.DIVERGED_LINEAR_SOLVE and self.reused_solves > reused0:
-            # a reused preconditioner that no longer works: the caller retries the step with a fresh one
+        shared = self.case_operator is not None and self.case_operator.shared
+        linear_failure = reason == PETSc.SNES.ConvergedReason.DIVERGED_LINEAR_SOLVE
+        if linear_failure and (self.reused_solves > reused0 or shared):
+            # a reused preconditioner that no longer works, or one factorisation for all load cases that does
+            # not do (the cases too unlike for their mean): the caller retries the step with a fresh one, one
+            # factorisation per case from now on
+            if shared:
+                logger.info("GMRES failed on the load cases' shared factorisation: one per case from now on")
+                self.case_operator.unshare()
             self.stale_failure = True
             self.reset_preconditioner()
         stalled = reason in (PETSc.SNES.ConvergedReason.DIVERGED_LINE_SEARCH,
@@ -292,6 +312,8 @@ class NewtonSolver:
         self._clear_pending()  # fieldsplit options of a solver that never solved: not for the next one
         if self.action is not None:
             self.action.close()
+        if self.case_operator is not None:
+            self.case_operator.close()
         self.snes.destroy()
         self.A.destroy()
         self.b.destroy()

@@ -99,6 +99,7 @@ class SolverPlan:
     fields: list | None = None  # [(name, PETSc IS of global rows, near-nullspace or None)]: a fieldsplit
     near_nullspace: object = None  # PETSc.NullSpace of the rigid-body modes (GAMG)
     bounds: tuple | None = field(default=None)  # (lower, upper) PETSc Vecs: a variational-inequality SNES
+    case_operator: object = None  # case_operator.CaseOperator (solver.operator = "factored"): operator and PC
 
 
 def lu_plan(ndofs: int) -> SolverPlan:
@@ -131,6 +132,8 @@ def plan_solver(model, sol) -> SolverPlan:
             options = {k: v for k, v in options.items() if not k.startswith(("pc_", "fieldsplit_"))} \
                 | {"pc_type": "ilu" if model.comm.size == 1 else "bjacobi"}
         options |= sol.petsc
+    if sol.operator == "factored":
+        return _factored_plan(model, sol, ndofs, reuse, bounds)
     action = use_action(sol.operator, options, bounds is not None,
                         auto=case_blocks > 1 and options.get("pc_type") == "fieldsplit" and reuse > 0)
     fields = model.field_splits() if options.get("pc_type") == "fieldsplit" else None
@@ -153,3 +156,24 @@ def use_action(operator: str, options: dict, bounds: bool, auto: bool) -> bool:
         raise SceneError("'solver.operator' = \"action\": not with bounded densities (a VI Newton on the "
                          "inactive set); expected \"assembled\" or \"auto\"")
     return operator == "action"
+
+
+def _factored_plan(model, sol, ndofs: int, reuse: int, bounds) -> SolverPlan:
+    """solver.operator = "factored": GMRES on the factored K-case tangent, preconditioned by one MUMPS
+    factorisation for every case (case_operator.py); refused in one line where it is not the tangent."""
+    from bone_dolfinx.case_operator import CaseOperator, unsupported
+
+    why = unsupported(model) or (None if bounds is None else "no density bounds as variables (a VI Newton)")
+    if why is not None:
+        raise SceneError(f"'solver.operator' = \"factored\": needs {why}; expected \"auto\", \"action\" or "
+                         f"\"assembled\"")
+    if sol.petsc.get("ksp_type") == "preonly" or "pc_type" in sol.petsc:
+        raise SceneError("'solver.operator' = \"factored\": brings its own preconditioner and needs a Krylov "
+                         "method; expected no solver.petsc ksp_type = \"preonly\" or pc_type")
+    # the Krylov options of the reused-LU path (GMRES to 1e-10: the exact Newton direction); our own PC
+    krylov = default_parameters(ndofs, "lu", symmetric=False, reuse=max(reuse, REUSE_EXTRA))
+    # one factorisation for all cases: twice block Jacobi's Krylov iterations (docs/benchmarks.md)
+    krylov |= {"ksp_max_it": 200, "ksp_gmres_restart": 200}
+    options = {k: v for k, v in krylov.items() if not k.startswith(("pc_", "fieldsplit_"))} | sol.petsc
+    return SolverPlan(options, reuse=reuse, predictor=sol.predictor,
+                      case_operator=CaseOperator(model, model.bcs, model.scene.mesh.degree))

@@ -245,8 +245,10 @@ class Solver:
     max_cuts: int = key(4, int)
     # How the Krylov method applies the tangent: "assembled" (the matrix, assembled every Newton iteration),
     # "action" (one vector assembly of ufl.action(J, x) per Krylov iteration; the matrix only for a fresh
-    # preconditioner: tangent_action.py), "auto" (action where measured faster: docs/benchmarks.md)
-    operator: str = key("auto", str, ("auto", "assembled", "action"))
+    # preconditioner: tangent_action.py), "factored" (K load cases: blockdiag(E_i) + Gᵀ diag(c) G, one
+    # factorisation for all cases: case_operator.py), "auto" (action where measured faster:
+    # docs/benchmarks.md)
+    operator: str = key("auto", str, ("auto", "assembled", "action", "factored"))
     # Reuse the preconditioner (MUMPS factors, GAMG hierarchy) across Newton iterations and steps until a
     # solve needs this many Krylov iterations more than the last fresh one; 0: fresh at every iteration
     reuse_preconditioner: int = key(10, int)
