@@ -5,9 +5,10 @@ Each mode is a fresh Simulation of the `cases` group's humerus (benchmarks/load_
 case, 2 load + 2 hold steps, serial); the figure is the time of Simulation.run, and cost = t / (3 t_k1):
 
     k1                   one case (the yardstick)
-    action               solver.operator = "auto" (the default): GMRES on the tangent action, block
+    action               solver.operator = "action": GMRES on the tangent action, block
                          Jacobi over the cases from the assembled coupled tangent at fresh set-ups
-    factored             solver.operator = "factored": blockdiag(E_i) + Gᵀ diag(c) G (case_operator.py),
+    factored             solver.operator = "factored" (the default, "auto", since 2026-12-25):
+                         blockdiag(E_i) + Gᵀ diag(c) G (case_operator.py),
                          one MUMPS factorisation of the mean diagonal block for all cases (K right-hand sides)
     factored_per_case    the same operator, one factorisation per case (E_i + C_ii)
     factored_jacobi      the same operator, the action's block Jacobi (the coupled matrix at fresh set-ups)
@@ -46,9 +47,10 @@ def _scene(mode: str, mesh_size: float, bone: str = "humerus"):
     spec = {"bone": bone, "K": 1 if mode == "k1" else 3, "mesh_size": mesh_size, "linear": "auto",
             "load_steps": 2, "hold_steps": 2}
     raw = cases_scene(spec).to_dict()
-    # "auto" is the action with block Jacobi over the cases for K ≥ 2 in 3-D ("action" alone: LU of the
-    # whole coupled matrix); factored_jacobi replaces that action by the factored operator
-    raw["solver"]["operator"] = "factored" if mode in ("factored", "factored_per_case") else "auto"
+    # "action": the action with block Jacobi over the cases for K ≥ 2 in 3-D; factored_jacobi replaces that
+    # action by the factored operator
+    raw["solver"]["operator"] = "auto" if mode == "k1" else \
+        "factored" if mode in ("factored", "factored_per_case") else "action"
     return validate(raw)
 
 
@@ -75,7 +77,7 @@ def check(sim) -> dict:
     s._copy_in(s.x)
     s.form_residual(s.snes, s.x, s.b)  # the local iterate as the Jacobian callback sees it
     _assemble(s.A, s.J_form, s.bcs)
-    op = CaseOperator(sim.model, sim.model.bcs, sim.scene.mesh.degree)
+    op = CaseOperator(sim.model.factored_tangent(), sim.model.bcs)
     op.refresh()
     op.setup_preconditioner()
     x, y = s.b.duplicate(), s.b.duplicate()
@@ -109,7 +111,7 @@ def _with_jacobi(sim) -> CaseOperator:
     """factored_jacobi: the factored operator under the action's block Jacobi (the coupled matrix assembled
     at fresh set-ups, as for the action)."""
     s = sim.solver
-    op = CaseOperator(sim.model, sim.model.bcs, sim.scene.mesh.degree)
+    op = CaseOperator(sim.model.factored_tangent(), sim.model.bcs)
     s.action.close()
     s.action = op
     assembled = s.form_jacobian
@@ -131,7 +133,8 @@ def run_mode(mode: str, mesh_size: float, bone: str = "humerus") -> dict:
     op = _with_jacobi(sim) if mode == "factored_jacobi" else s.case_operator
     if mode == "factored_per_case":  # the same solver, one factorisation per case
         s.case_operator.close()
-        op = s.case_operator = CaseOperator(sim.model, sim.model.bcs, sim.scene.mesh.degree, shared=False)
+        op = s.case_operator = CaseOperator(sim.model.factored_tangent(), sim.model.bcs,
+                                                        shared=False)
         s._create_snes()
     t0 = time.perf_counter()
     summary = sim.run()

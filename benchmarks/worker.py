@@ -114,8 +114,10 @@ def _timed(comm, fn) -> float:
 
 
 def actions(solver) -> int:
-    """Tangent actions so far (solver.operator = "action"; 0 on the assembled tangent)."""
-    return 0 if solver.action is None else solver.action.actions
+    """Operator applications so far (the tangent action or the factored K-case operator; 0 on the assembled
+    tangent)."""
+    op = solver.case_operator if solver.case_operator is not None else solver.action
+    return 0 if op is None else op.actions
 
 
 def isolated_timings(sim, repeats: int, comm) -> dict:
@@ -131,7 +133,9 @@ def isolated_timings(sim, repeats: int, comm) -> dict:
     s.u.x.petsc_vec.copy(s.x)
     ksp = s.snes.getKSP()
     y = s.b.duplicate()
-    amat = s.A if s.action is None else s.action.mat
+    # the operator the Krylov method applies (the factored K-case operator is its own preconditioning matrix)
+    amat = s.case_operator.mat if s.case_operator is not None else s.A if s.action is None else s.action.mat
+    pmat = s.case_operator.mat if s.case_operator is not None else s.A
 
     def timed(fn):
         return _timed(comm, fn)
@@ -143,8 +147,8 @@ def isolated_timings(sim, repeats: int, comm) -> dict:
         m.rho_k.x.array[:] = m.rho_n.x.array
         rec["residual_s"].append(timed(lambda: s.form_residual(s.snes, s.x, s.b)))
         s.reset_preconditioner()  # a fresh one: the matrix is assembled even on the tangent action
-        rec["jacobian_s"].append(timed(lambda: s.form_jacobian(s.snes, s.x, amat, s.A)))
-        ksp.setOperators(amat, s.A)
+        rec["jacobian_s"].append(timed(lambda: s.form_jacobian(s.snes, s.x, amat, pmat)))
+        ksp.setOperators(amat, pmat)
         ksp.getPC().setReusePreconditioner(False)  # a fresh set-up each time (no reuse)
         rec["pc_setup_s"].append(timed(ksp.setUp))
         y.set(0.0)

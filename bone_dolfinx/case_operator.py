@@ -40,31 +40,17 @@ __all__ = ["CaseOperator", "unsupported"]
 
 
 def unsupported(model) -> str | None:
-    """Why the factored operator cannot give the tangent of this model (None: it can)."""
-    if getattr(model, "nodal_density", None) is not None or getattr(model, "blocks", False):
-        return "the quadrature density's K load cases only (not the nodal density)"
-    if getattr(model, "K", 1) < 2:
-        return "K ≥ 2 load cases ([[load_case]])"
-    if getattr(model, "p", 1.0) != 1.0:
-        return "density.case_exponent = 1 (the power mean's coupling is not symmetric)"
-    if not model.coupling.coupled_tangent:
-        return "the monolithic coupling with the consistent tangent"
-    if model.scene.spring:
-        return "no [[spring]] (their tangent is not in the factored operator)"
-    if model.shell is not None:
-        return "no density.cortical shell"
-    external = model.external
-    if isinstance(external, ufl.Form) and model.unknown in external.coefficients():
-        return "loads that do not depend on the displacement"
-    return None
+    """Why the factored operator would not be this model's tangent (None: it would be)."""
+    parts = model.factored_tangent()
+    return parts if isinstance(parts, str) else None
 
 
-def _elastic(model, rho, mechanics, weight, test, trial):
+def _elastic(t, rho, i: int, test, trial):
     """w_i s(ρ/ρ*)^n ∂P/∂F(F_i)[Grad δw] : Grad v on one case's space, ρ a quadrature coefficient."""
-    i, j, k, n = ufl.indices(4)
-    F = ufl.variable(ufl.Identity(model.dim) + mechanics.grad_u)
-    P = model.elastic_weight(rho) * ufl.diff(model.neo.energy_of_F(F), F)
-    return weight * ufl.diff(P, F)[i, j, k, n] * ufl.grad(trial)[k, n] * ufl.grad(test)[i, j]
+    a, b, k, n = ufl.indices(4)
+    F = ufl.variable(ufl.Identity(t.dim) + t.grad_u[i])
+    P = t.elastic_weight(rho) * ufl.diff(t.energy_of_F(F), F)
+    return t.weights[i] * ufl.diff(P, F)[a, b, k, n] * ufl.grad(trial)[k, n] * ufl.grad(test)[a, b]
 
 
 def _mumps(comm):
@@ -78,13 +64,13 @@ def _mumps(comm):
 class CaseOperator:
     """The operator (`mat`, a MATPYTHON shell) and the preconditioner (`apply`, a PCPYTHON context)."""
 
-    def __init__(self, model, bcs, degree: int, shared: bool | None = None):
-        """`shared`: one factorisation for all cases (None: where every case fixes the same dofs; False: one
-        per case, as the benchmarks compare)."""
-        m, d, K = model, model.dim, model.K
+    def __init__(self, t, bcs, shared: bool | None = None):
+        """`t`: models.tangent.FactoredTangent (Model.factored_tangent()); `shared`: one factorisation for all
+        cases (None: where every case fixes the same dofs; False: one per case, as the benchmarks compare)."""
+        m, d, K = t, t.dim, len(t.weights)
         self.K, self.d = K, d
         comm, V = m.mesh.comm, m.V
-        self.W = W = fem.functionspace(m.mesh, ("Lagrange", degree, (d,)))
+        self.W = W = fem.functionspace(m.mesh, ("Lagrange", t.degree, (d,)))
         # one node numbering: case i's part of a blocked vector is a strided view of it
         if not (np.array_equal(W.dofmap.list, V.dofmap.list)
                 and W.dofmap.index_map.local_range == V.dofmap.index_map.local_range):
@@ -107,8 +93,8 @@ class CaseOperator:
         self._rho_expr = fem.Expression(m.rho, pts)
         r = ufl.variable(m.rho)
         # ∂ρ/∂ψ_0 = w_0 ∂ρ/∂ψ̄ for the linear mean (p = 1)
-        self._c_expr = fem.Expression(ufl.diff(m.elastic_weight(r), r) * ufl.diff(m.rho, m.mechanics[0].psi)
-                                      / m.weights[0], pts)
+        c = ufl.diff(m.elastic_weight(r), r) * ufl.diff(m.rho, m.psi) / m.weights[0]
+        self._c_expr = fem.Expression(c, pts)
         tau = ufl.TestFunction(m.Q)
         self.measure = dolfinx.fem.petsc.assemble_vector(fem.form(tau * m.dx))
         self.measure.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
@@ -116,8 +102,8 @@ class CaseOperator:
     def _coupling_matrix(self, m):
         """G: the quadrature space × the blocked displacements."""
         tau, du = ufl.TestFunction(m.Q), ufl.TrialFunction(m.V)
-        f = sum(w * ufl.inner(c.P_neo, m._trial_gradient(du, i))
-                for i, (w, c) in enumerate(zip(m.weights, m.mechanics, strict=True)))
+        grads = m.trial_gradients(du)
+        f = sum(w * ufl.inner(P, g) for w, P, g in zip(m.weights, m.stress, grads, strict=True))
         self._G_form = fem.form(tau * f * m.dx)
         self.G = dolfinx.fem.petsc.create_matrix(self._G_form)
 
@@ -125,11 +111,11 @@ class CaseOperator:
         """E_i on W (the operator) and the preconditioner's matrices on W: the mean of the cases' diagonal
         blocks E_i + C_ii if every case fixes the same dofs (one factorisation), else each block."""
         v, w = ufl.TestFunction(self.W), ufl.TrialFunction(self.W)
-        elastic = [_elastic(m, self.rho, c, wt, v, w) for c, wt in zip(m.mechanics, m.weights, strict=True)]
+        elastic = [_elastic(m, self.rho, i, v, w) for i in range(self.K)]
         self._E_forms = [fem.form(e * m.dx) for e in elastic]
         self.E = [dolfinx.fem.petsc.create_matrix(f) for f in self._E_forms]
-        blocks = [e + self.gc * wt * ufl.inner(c.P_neo, ufl.grad(v)) * wt * ufl.inner(c.P_neo, ufl.grad(w))
-                  for e, c, wt in zip(elastic, m.mechanics, m.weights, strict=True)]
+        blocks = [e + self.gc * wt * ufl.inner(P, ufl.grad(v)) * wt * ufl.inner(P, ufl.grad(w))
+                  for e, P, wt in zip(elastic, m.stress, m.weights, strict=True)]
         self._blocks, self._case_rows, self._dx, self._comm = blocks, self._fixed_rows(bcs), m.dx, m.mesh.comm
         rows = self._case_rows
         same = self._comm.allreduce(all(np.array_equal(r, rows[0]) for r in rows), op=MPI.LAND)

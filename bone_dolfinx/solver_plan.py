@@ -111,9 +111,10 @@ def plan_solver(model, sol) -> SolverPlan:
     """The plan for a model (models.base.Model) and a scene's solver section (scene.schema.Solver)."""
     ndofs = global_size(model.unknown.function_space)
     # K load cases in 3-D: block Jacobi over the cases on the tangent action (measured faster there; on the
-    # 2-D femur the cheap assembly and the stronger coupling make it slower: docs/benchmarks.md)
+    # 2-D femur the cheap assembly and the stronger coupling make it slower: docs/benchmarks.md) — or, where
+    # it is the tangent, the factored operator with one factorisation for all cases (faster still: "auto")
     K = max(len(model.scene.cases), 1)
-    case_blocks = K if model.dim == 3 and sol.operator == "auto" else 0
+    case_blocks = K if model.dim == 3 and sol.operator in ("auto", "action") else 0
     # reuse: measured (and on) for MUMPS behind GMRES and CG + GAMG, not for the nodal density's fieldsplit
     reuse = 0 if model.blocks else sol.reuse_preconditioner
     # time.mode = "equilibrium": the continuation's one-iteration steps leave unconverged states whose tangent
@@ -132,10 +133,11 @@ def plan_solver(model, sol) -> SolverPlan:
             options = {k: v for k, v in options.items() if not k.startswith(("pc_", "fieldsplit_"))} \
                 | {"pc_type": "ilu" if model.comm.size == 1 else "bjacobi"}
         options |= sol.petsc
-    if sol.operator == "factored":
+    cases_on_action = case_blocks > 1 and options.get("pc_type") == "fieldsplit" and reuse > 0
+    if sol.operator == "factored" or (sol.operator == "auto" and cases_on_action and bounds is None
+                                      and _factored_fits(model, sol)):
         return _factored_plan(model, sol, ndofs, reuse, bounds)
-    action = use_action(sol.operator, options, bounds is not None,
-                        auto=case_blocks > 1 and options.get("pc_type") == "fieldsplit" and reuse > 0)
+    action = use_action(sol.operator, options, bounds is not None, auto=cases_on_action)
     fields = model.field_splits() if options.get("pc_type") == "fieldsplit" else None
     nullspace = model.near_nullspace() if options.get("pc_type") == "gamg" and model.symmetric else None
     return SolverPlan(options, reuse=reuse, predictor=sol.predictor and not model.blocks, action=action,
@@ -158,6 +160,15 @@ def use_action(operator: str, options: dict, bounds: bool, auto: bool) -> bool:
     return operator == "action"
 
 
+def _factored_fits(model, sol) -> bool:
+    """"auto": the factored operator where it is the tangent and the scene leaves its PC and Krylov alone
+    (the humerus's dominant arm, K = 3: 0.82 of the action's wall time, docs/benchmarks.md)."""
+    from bone_dolfinx.case_operator import unsupported
+
+    mine = "pc_type" in sol.petsc or sol.petsc.get("ksp_type") == "preonly"
+    return unsupported(model) is None and not mine
+
+
 def _factored_plan(model, sol, ndofs: int, reuse: int, bounds) -> SolverPlan:
     """solver.operator = "factored": GMRES on the factored K-case tangent, preconditioned by one MUMPS
     factorisation for every case (case_operator.py); refused in one line where it is not the tangent."""
@@ -176,4 +187,4 @@ def _factored_plan(model, sol, ndofs: int, reuse: int, bounds) -> SolverPlan:
     krylov |= {"ksp_max_it": 200, "ksp_gmres_restart": 200}
     options = {k: v for k, v in krylov.items() if not k.startswith(("pc_", "fieldsplit_"))} | sol.petsc
     return SolverPlan(options, reuse=reuse, predictor=sol.predictor,
-                      case_operator=CaseOperator(model, model.bcs, model.scene.mesh.degree))
+                      case_operator=CaseOperator(model.factored_tangent(), model.bcs))

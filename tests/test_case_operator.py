@@ -107,6 +107,21 @@ def test_a_shared_factorisation_that_fails_falls_back_to_one_per_case(monkeypatc
     assert rel_diff(rho_full, rho_fac) < 1e-8
 
 
+@pytest.mark.parametrize("operator, petsc, expected", [
+    ("auto", {}, "factored"),                # K = 3 in 3-D with MUMPS: the default
+    ("auto", {"pc_type": "lu"}, "assembled"),  # a scene's own preconditioner: the assembled tangent
+    ("action", {}, "action"),
+])
+def test_which_operator_a_scene_gets(operator, petsc, expected):
+    sim = Simulation(cantilever(operator, 3, petsc=petsc), comm=MPI.COMM_SELF)
+    try:
+        s = sim.solver
+        got = "factored" if s.case_operator is not None else "action" if s.action is not None else "assembled"
+        assert got == expected
+    finally:
+        sim.solver.destroy()
+
+
 def _with(scene, **sections):
     raw = scene.to_dict()
     for key, value in sections.items():

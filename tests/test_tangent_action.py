@@ -1,6 +1,6 @@
 """The tangent as an operator (bone_dolfinx/tangent_action.py, solver.operator): its action equals the
 assembled consistent tangent (with the Dirichlet rows and columns) to round-off, for one case and for K load
-cases; a run on the action (the default for K cases in 3-D: GMRES + block Jacobi over the cases) gives the
+cases; a run on the action (for K cases in 3-D: GMRES + block Jacobi over the cases) gives the
 same Newton iterations and the same density to 1e-8 relative as the assembled tangent with LU of the whole
 coupled matrix; it is refused where it cannot give the Newton direction. Serially and on 2 ranks."""
 
@@ -75,10 +75,11 @@ def run(scene):
 
 
 @pytest.mark.mpi
-def test_the_default_for_load_cases_gives_the_assembled_result():
-    """K = 3 in 3-D: the default (the action, block Jacobi over the cases) against the assembled tangent with
-    MUMPS on the whole coupled matrix."""
-    auto, rho_auto, action = run(cantilever("auto", 3))
+def test_the_action_for_load_cases_gives_the_assembled_result():
+    """K = 3 in 3-D: the action with block Jacobi over the cases (the default where the factored operator is
+    not the tangent: case_operator.py) against the assembled tangent with MUMPS on the whole coupled
+    matrix."""
+    auto, rho_auto, action = run(cantilever("action", 3))
     full, rho_full, none = run(cantilever("assembled", 3))
     assert action is not None and none is None
     assert [s["newton_iterations"] for s in auto["steps"]] == [s["newton_iterations"] for s in full["steps"]]

@@ -80,6 +80,9 @@ class Model(Protocol):
     def mass(self) -> float: ...
     def density_stats(self) -> dict: ...
     def output_fields(self) -> tuple[list, Callable[[], None]]: ...  # [(file name, Function)], refresh
+    # models/tangent.FactoredTangent for solver.operator = "factored", or why the factored operator would not
+    # be this model's tangent (a str)
+    def factored_tangent(self): ...
 
 
 def test_gradient(v, d: int):
@@ -102,6 +105,9 @@ def owned_range(f) -> tuple[float, float]:
 
 class ModelBase:
     """Set-up and measures both models share. Subclasses build the spaces and forms."""
+
+    def factored_tangent(self):
+        return "the quadrature density's K load cases only (not the nodal density)"
 
     def __init__(self, geometry, scene):
         self.geometry, self.scene = geometry, scene

@@ -36,7 +36,7 @@ from bone_dolfinx.models.base import ModelBase
 from bone_dolfinx.models.coupling import Coupling
 from bone_dolfinx.models.local import LocalDensity
 from bone_dolfinx.models.mechanics import build_case, scene_cases
-from bone_dolfinx.models.tangent import TangentCase, consistent_tangent
+from bone_dolfinx.models.tangent import FactoredTangent, TangentCase, consistent_tangent
 from bone_dolfinx.nullspace import rigid_body_modes
 from bone_dolfinx.side_plate import side_plate_factor
 
@@ -178,6 +178,27 @@ class QuadratureModel(LocalDensity, ModelBase):
     def stress(self, i: int):
         """P_i = s (ρ/ρ*)^n ∂ψ_neo/∂F_i at the current state (UFL), for the metrics."""
         return self.elastic_weight(self.rho_k) * self.mechanics[i].P_neo
+
+    def factored_tangent(self):
+        """The parts of the factored K-case tangent (case_operator.py), or why it would not be the tangent."""
+        if self.K < 2:
+            return "K ≥ 2 load cases ([[load_case]])"
+        if self.p != 1.0:
+            return "density.case_exponent = 1 (the power mean's coupling is not symmetric)"
+        if not self.coupling.coupled_tangent:
+            return "the monolithic coupling with the consistent tangent"
+        if self.scene.spring:
+            return "no [[spring]] (their tangent is not in the factored operator)"
+        if self.shell is not None:
+            return "no density.cortical shell"
+        if isinstance(self.external, ufl.Form) and self.unknown in self.external.coefficients():
+            return "loads that do not depend on the displacement"
+        return FactoredTangent(
+            mesh=self.mesh, dim=self.dim, degree=self.scene.mesh.degree, V=self.V, Q=self.Q, dx=self.dx,
+            rho=self.rho, psi=self.mechanics[0].psi, weights=self.weights,
+            grad_u=[c.grad_u for c in self.mechanics], stress=[c.P_neo for c in self.mechanics],
+            trial_gradients=lambda du: [self._trial_gradient(du, i) for i in range(self.K)],
+            elastic_weight=self.elastic_weight, energy_of_F=self.neo.energy_of_F)
 
     def near_nullspace(self):
         return None if self.dim == 1 else rigid_body_modes(self.V, blocks=self.K, dim=self.dim)

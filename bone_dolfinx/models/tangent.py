@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import ufl
 
-__all__ = ["TangentCase", "consistent_tangent"]
+__all__ = ["FactoredTangent", "TangentCase", "consistent_tangent"]
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,27 @@ class TangentCase:
     psi: object
     test_gradient: object
     trial_gradient: object
+
+
+@dataclass(frozen=True)
+class FactoredTangent:
+    """What the factored K-case tangent blockdiag(E_i) + Gᵀ diag(c) G (case_operator.py) is built from: a
+    quadrature model's forms for p = 1, where the coupling through ρ is rank one per quadrature point."""
+
+    mesh: object
+    dim: int
+    degree: int  # of the displacements
+    V: object  # the blocked displacement space (K·d components)
+    Q: object  # the density's quadrature space
+    dx: object
+    rho: object  # UFL: the ρ in the forms (one local step from ρ_k)
+    psi: object  # case 0's energy ψ_0, a ufl.variable: ∂ρ/∂ψ_0 = w_0 ∂ρ/∂ψ̄
+    weights: list  # w_i (fem.Constant)
+    grad_u: list  # Grad u_i (UFL)
+    stress: list  # P_i = ∂ψ_neo/∂F_i (UFL)
+    trial_gradients: list  # Grad δu_i of the blocked trial function (callable: trial -> list)
+    elastic_weight: object  # ρ -> s (ρ/ρ*)^n
+    energy_of_F: object  # F -> ψ_neo(F)
 
 
 def consistent_tangent(weight, neo, rho, cases, unknown, trial, Q, dx, coupled: bool = True, rest=None):
