@@ -1,10 +1,12 @@
 """Issue 27, item 3: the cost of K = 3 load cases per Newton iteration against one case, for the ways the
-K-case tangent can be applied and preconditioned (docs/benchmarks.md, "Issue 27 item 3").
+K-case tangent can be applied and preconditioned (docs/benchmarks.md, "The factored operator").
 
 Each mode is a fresh Simulation of the `cases` group's humerus (benchmarks/load_cases.py: 4 062 DOFs per
 case, 2 load + 2 hold steps, serial); the figure is the time of Simulation.run, and cost = t / (3 t_k1):
 
     k1                   one case (the yardstick)
+    auto                 K = 3 with the default solver.operator = "auto" (in 3-D: factored; in 2-D: the
+                         assembled coupled tangent, LU)
     action               solver.operator = "action": GMRES on the tangent action, block
                          Jacobi over the cases from the assembled coupled tangent at fresh set-ups
     factored             solver.operator = "factored" (the default, "auto", since 2026-12-25):
@@ -49,7 +51,7 @@ def _scene(mode: str, mesh_size: float, bone: str = "humerus"):
     raw = cases_scene(spec).to_dict()
     # "action": the action with block Jacobi over the cases for K ≥ 2 in 3-D; factored_jacobi replaces that
     # action by the factored operator
-    raw["solver"]["operator"] = "auto" if mode == "k1" else \
+    raw["solver"]["operator"] = "auto" if mode in ("k1", "auto") else \
         "factored" if mode in ("factored", "factored_per_case") else "action"
     return validate(raw)
 
@@ -149,8 +151,8 @@ def run_mode(mode: str, mesh_size: float, bone: str = "humerus") -> dict:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("modes", help="comma-separated: k1, action, factored, factored_per_case, factored_jacobi, "
-                                 "check")
+    p.add_argument("modes", help="comma-separated: k1, auto, action, factored, factored_per_case, "
+                                 "factored_jacobi, check")
     p.add_argument("--reps", type=int, default=1)
     p.add_argument("--bone", choices=("humerus", "femur"), default="humerus")
     p.add_argument("--mesh-size", type=float, default=None, help="mm (default: the cases group's)")

@@ -14,7 +14,7 @@ space. Applying J is then K small MatMults and two with G (0.3–0.4 ms on the 4
 of the cases' diagonal blocks (E_i + C_ii, from quadrature coefficients), applied to the K cases as K
 right-hand sides of one solve: K separate factorisations cost ~1.6× per solve once they no longer share the
 cache, and the coupled matrix is never assembled. GMRES then needs about twice block Jacobi's Krylov
-iterations (351 against 168), each far cheaper (docs/benchmarks.md, "Issue 27 item 3"). If a case fixes
+iterations (351 against 168), each far cheaper (docs/benchmarks.md, "The factored operator"). If a case fixes
 dofs of its own, the mean block would fix them in every case: then each case's block is factorised on its
 own; so it is too where GMRES fails on the shared one (cases too unlike for their mean: the 2-D femur's),
 from then on.
