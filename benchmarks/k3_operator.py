@@ -45,8 +45,8 @@ from bone_dolfinx.stepping import Simulation  # noqa: E402
 comm = MPI.COMM_WORLD
 
 
-def _scene(mode: str, mesh_size: float, bone: str = "humerus"):
-    spec = {"bone": bone, "K": 1 if mode == "k1" else 3, "mesh_size": mesh_size, "linear": "auto",
+def _scene(mode: str, mesh_size: float, bone: str = "humerus", K: int = 3):
+    spec = {"bone": bone, "K": 1 if mode == "k1" else K, "mesh_size": mesh_size, "linear": "auto",
             "load_steps": 2, "hold_steps": 2}
     raw = cases_scene(spec).to_dict()
     # "action": the action with block Jacobi over the cases for K ≥ 2 in 3-D; factored_jacobi replaces that
@@ -126,8 +126,8 @@ def _with_jacobi(sim) -> CaseOperator:
     return op
 
 
-def run_mode(mode: str, mesh_size: float, bone: str = "humerus") -> dict:
-    sim = Simulation(_scene(mode, mesh_size, bone), None, comm)
+def run_mode(mode: str, mesh_size: float, bone: str = "humerus", K: int = 3) -> dict:
+    sim = Simulation(_scene(mode, mesh_size, bone, K), None, comm)
     s = sim.solver
     out = {"mode": mode, "dofs": s.b.getSize()}
     if mode == "check":
@@ -155,13 +155,14 @@ def main() -> None:
                                  "factored_jacobi, check")
     p.add_argument("--reps", type=int, default=1)
     p.add_argument("--bone", choices=("humerus", "femur"), default="humerus")
+    p.add_argument("--cases", type=int, choices=(2, 3), default=3, help="K (default 3)")
     p.add_argument("--mesh-size", type=float, default=None, help="mm (default: the cases group's)")
     args = p.parse_args()
     times = {}  # mode -> run time of each repetition (the modes of one repetition run back to back)
     for _ in range(args.reps):
         for mode in args.modes.split(","):
             out = run_mode(mode, args.mesh_size or (HUMERUS_MESH if args.bone == "humerus" else FEMUR_MESH),
-                           args.bone)
+                           args.bone, args.cases)
             if comm.rank == 0:
                 print(json.dumps(out), flush=True)
             if "run_s" in out:
@@ -170,7 +171,7 @@ def main() -> None:
         # cost per repetition against that repetition's one-case run (paired), then the median: the machine's
         # speed drifts between repetitions
         def costs(mode):
-            K = 1 if mode == "k1" else 3
+            K = 1 if mode == "k1" else args.cases
             return [a / (K * b) for a, b in zip(times[mode], times["k1"], strict=True)]
 
         print(json.dumps({m: {"best_s": min(t), "costs": [round(c, 3) for c in costs(m)],
