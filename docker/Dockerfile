@@ -28,7 +28,7 @@ RUN apt-get update \
 # --no-build-isolation: build with Debian's python3-setuptools instead of fetching one.
 WORKDIR /opt/bone-dolfinx
 COPY . .
-# dolfinx's JIT options, as docker/run binds them (a 600 s wait for a form another process compiles; -O1)
+# dolfinx's JIT options, as docker/run binds them (a 600 s wait for a form another process compiles)
 COPY docker/dolfinx_jit_options.json /root/.config/dolfinx/dolfinx_jit_options.json
 RUN python3 -m pip install --no-deps --no-build-isolation --break-system-packages . \
  && cd / && python3 -c "import dolfinx, bone_dolfinx; print('dolfinx', dolfinx.__version__)"

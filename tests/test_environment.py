@@ -151,19 +151,27 @@ def test_jit_cache_is_hit_by_another_process(tmp_path):
     assert count_files(cache) == after_first, "the second process compiled the form again"
 
 
-def test_forms_compile_with_the_repositorys_jit_options():
-    """docker/run binds docker/dolfinx_jit_options.json where dolfinx reads it: forms compile at -O1
-    (the largest forms' compilation about halved, a cold serial suite 0.85 of -O2's time, the kernels as
-    fast: docs/environment.md#test-times) and wait up to 600 s for another process compiling the same
-    form. A host without that file (native mode) is skipped."""
+def test_the_tests_compile_their_forms_at_O1_and_runs_at_dolfinxs_O2():
+    """The tests' forms at -O1 (tests/conftest.py points dolfinx at tests/jit_options: a cold suite is
+    compile-bound), every run at dolfinx's own -O2 with the repository's 600 s wait for a form another
+    process compiles (docker/dolfinx_jit_options.json, which docker/run binds where dolfinx reads it: checked
+    where it is bound). The kernels at -O2 against -O1, paired: docs/environment.md#test-times."""
     import dolfinx.jit
 
-    config = Path(os.environ.get("XDG_CONFIG_HOME", Path.home() / ".config"))
-    if not (config / "dolfinx" / "dolfinx_jit_options.json").exists():
-        pytest.skip("no dolfinx_jit_options.json in this environment (not docker/run)")
-    wanted = json.loads((REPO / "docker" / "dolfinx_jit_options.json").read_text())
     options = dolfinx.jit.get_options()
-    assert {key: options[key] for key in wanted} == wanted
+    assert options["cffi_extra_compile_args"] == ["-O1", "-g0"] and options["timeout"] == 600
+    production = json.loads((REPO / "docker" / "dolfinx_jit_options.json").read_text())
+    assert production == {"timeout": 600}  # no compile flags: dolfinx's default -O2
+    bound = Path.home() / ".config" / "dolfinx" / "dolfinx_jit_options.json"
+    if bound.exists():  # docker/run (not a native host)
+        assert json.loads(bound.read_text()) == production
+    code = ("import dolfinx.jit; o = dolfinx.jit.get_options(); "
+            "print(o['cffi_extra_compile_args'], o['timeout'])")
+    env = {k: v for k, v in os.environ.items() if k != "XDG_CONFIG_HOME"}  # a run, not a test
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split("]")[0].strip("[").replace("'", "").split(", ") == ["-O2", "-g0"]
+    if bound.exists():
+        assert out.stdout.split("]")[1].strip() == "600"
 
 
 @pytest.mark.mpi
