@@ -23,7 +23,7 @@ Refreshed at every Newton iteration (the operator must be the exact tangent): ρ
 points, G and the E_i; the factorisation only at a fresh preconditioner (solver.reuse_preconditioner).
 Dirichlet rows as dolfinx's assemble_matrix(J, bcs) gives them (identity rows, zero columns). Not for the
 power mean (p ≠ 1: the coupling is not symmetric), springs or loads that depend on u (their tangent would
-be missing): `unsupported` says why, and the scene is refused.
+be missing): Model.factored_tangent() says why, and the scene is refused.
 """
 
 import time
@@ -36,13 +36,7 @@ import dolfinx.fem.petsc
 import numpy as np
 import ufl
 
-__all__ = ["CaseOperator", "unsupported"]
-
-
-def unsupported(model) -> str | None:
-    """Why the factored operator would not be this model's tangent (None: it would be)."""
-    parts = model.factored_tangent()
-    return parts if isinstance(parts, str) else None
+__all__ = ["CaseOperator"]
 
 
 def _elastic(t, rho, i: int, test, trial):
@@ -67,17 +61,16 @@ class CaseOperator:
     def __init__(self, t, bcs, shared: bool | None = None):
         """`t`: models.tangent.FactoredTangent (Model.factored_tangent()); `shared`: one factorisation for all
         cases (None: where every case fixes the same dofs; False: one per case, as the benchmarks compare)."""
-        m, d, K = t, t.dim, len(t.weights)
+        d, K, comm, V = t.dim, len(t.weights), t.mesh.comm, t.V
         self.K, self.d = K, d
-        comm, V = m.mesh.comm, m.V
-        self.W = W = fem.functionspace(m.mesh, ("Lagrange", t.degree, (d,)))
+        self.W = W = fem.functionspace(t.mesh, ("Lagrange", t.degree, (d,)))
         # one node numbering: case i's part of a blocked vector is a strided view of it
         if not (np.array_equal(W.dofmap.list, V.dofmap.list)
                 and W.dofmap.index_map.local_range == V.dofmap.index_map.local_range):
             raise RuntimeError("the case space and the blocked space number their nodes differently")
-        self._quadrature(m)
-        self._coupling_matrix(m)
-        self._case_matrices(m, bcs, shared)
+        self._quadrature(t)
+        self._coupling_matrix(t)
+        self._case_matrices(t, bcs, shared)
         owned = [bc.dof_indices() for bc in bcs]  # (local dofs, how many are owned)
         self.fixed = np.unique(np.concatenate([dofs[:n] for dofs, n in owned] + [np.zeros(0, np.int32)]))
         self._vectors(comm, V)
@@ -156,6 +149,7 @@ class CaseOperator:
 
     def _vectors(self, comm, V):
         self.q = self.G.createVecLeft()
+        self.xz = self.G.createVecRight()  # the direction with its fixed dofs zeroed (mult's work vector)
         self.xw, self.yw = self.E[0].createVecRight(), self.E[0].createVecLeft()
         n = V.dofmap.index_map.size_local * V.dofmap.index_map_bs
         N = V.dofmap.index_map.size_global * V.dofmap.index_map_bs
@@ -193,8 +187,8 @@ class CaseOperator:
     # --- 3. the Krylov method's calls -----------------------------------------------------------------------
     def mult(self, mat, x, y):
         """y = J x (the fixed dofs: identity rows, zero columns)."""
-        K, d = self.K, self.d
-        xz = x.copy()
+        K, d, xz = self.K, self.d, self.xz
+        x.copy(xz)
         xz.array[self.fixed] = 0.0
         xa, ya = xz.array_r.reshape(-1, K, d), y.array.reshape(-1, K, d)
         for i in range(K):
@@ -205,7 +199,6 @@ class CaseOperator:
         self.q.pointwiseMult(self.q, self.c.x.petsc_vec)
         self.G.multTransposeAdd(self.q, y, y)
         y.array[self.fixed] = x.array_r[self.fixed]
-        xz.destroy()
         self.actions += 1
 
     def apply(self, pc, x, y):
@@ -230,5 +223,5 @@ class CaseOperator:
     def close(self) -> None:
         for A in [self.G, self.B, self.X, self.mat, *self.E, *self.P, *self.lu]:
             A.destroy()
-        for v in (self.q, self.xw, self.yw, self.measure):
+        for v in (self.q, self.xz, self.xw, self.yw, self.measure):
             v.destroy()

@@ -134,9 +134,10 @@ def plan_solver(model, sol) -> SolverPlan:
                 | {"pc_type": "ilu" if model.comm.size == 1 else "bjacobi"}
         options |= sol.petsc
     cases_on_action = case_blocks > 1 and options.get("pc_type") == "fieldsplit" and reuse > 0
-    if sol.operator == "factored" or (sol.operator == "auto" and cases_on_action and bounds is None
-                                      and _factored_fits(model, sol)):
-        return _factored_plan(model, sol, ndofs, reuse, bounds)
+    if sol.operator == "factored" or (sol.operator == "auto" and cases_on_action and bounds is None):
+        tangent = model.factored_tangent()  # its parts, or why it would not be the tangent
+        if sol.operator == "factored" or _factored_fits(tangent, sol):
+            return _factored_plan(tangent, model.bcs, sol, ndofs, reuse, bounds)
     action = use_action(sol.operator, options, bounds is not None, auto=cases_on_action)
     fields = model.field_splits() if options.get("pc_type") == "fieldsplit" else None
     nullspace = model.near_nullspace() if options.get("pc_type") == "gamg" and model.symmetric else None
@@ -160,21 +161,21 @@ def use_action(operator: str, options: dict, bounds: bool, auto: bool) -> bool:
     return operator == "action"
 
 
-def _factored_fits(model, sol) -> bool:
+def _factored_fits(tangent, sol) -> bool:
     """"auto": the factored operator where it is the tangent and the scene leaves its PC and Krylov alone
     (the humerus's dominant arm, K = 3: 0.82 of the action's wall time, docs/benchmarks.md)."""
-    from bone_dolfinx.case_operator import unsupported
-
     mine = "pc_type" in sol.petsc or sol.petsc.get("ksp_type") == "preonly"
-    return unsupported(model) is None and not mine
+    return not isinstance(tangent, str) and not mine
 
 
-def _factored_plan(model, sol, ndofs: int, reuse: int, bounds) -> SolverPlan:
-    """solver.operator = "factored": GMRES on the factored K-case tangent, preconditioned by one MUMPS
-    factorisation for every case (case_operator.py); refused in one line where it is not the tangent."""
-    from bone_dolfinx.case_operator import CaseOperator, unsupported
+def _factored_plan(tangent, bcs, sol, ndofs: int, reuse: int, bounds) -> SolverPlan:
+    """solver.operator = "factored": GMRES on the factored K-case tangent (`tangent`:
+    Model.factored_tangent()), preconditioned by one MUMPS factorisation for every case (case_operator.py);
+    refused in one line where it is not the tangent."""
+    from bone_dolfinx.case_operator import CaseOperator
 
-    why = unsupported(model) or (None if bounds is None else "no density bounds as variables (a VI Newton)")
+    why = tangent if isinstance(tangent, str) else \
+        (None if bounds is None else "no density bounds as variables (a VI Newton)")
     if why is not None:
         raise SceneError(f"'solver.operator' = \"factored\": needs {why}; expected \"auto\", \"action\" or "
                          f"\"assembled\"")
@@ -186,5 +187,4 @@ def _factored_plan(model, sol, ndofs: int, reuse: int, bounds) -> SolverPlan:
     # one factorisation for all cases: twice block Jacobi's Krylov iterations (docs/benchmarks.md)
     krylov |= {"ksp_max_it": 200, "ksp_gmres_restart": 200}
     options = {k: v for k, v in krylov.items() if not k.startswith(("pc_", "fieldsplit_"))} | sol.petsc
-    return SolverPlan(options, reuse=reuse, predictor=sol.predictor,
-                      case_operator=CaseOperator(model.factored_tangent(), model.bcs))
+    return SolverPlan(options, reuse=reuse, predictor=sol.predictor, case_operator=CaseOperator(tangent, bcs))

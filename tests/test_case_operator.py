@@ -6,11 +6,9 @@ in one line where it would not be the tangent. Serially and on 2 ranks."""
 
 from mpi4py import MPI
 
-import dolfinx.fem.petsc
-import numpy as np
 import pytest
-from test_reuse import global_density, rel_diff
-from test_tangent_action import cantilever
+from test_reuse import rel_diff
+from test_tangent_action import against_assembled, cantilever, deformed, run
 
 from bone_dolfinx.case_operator import CaseOperator
 from bone_dolfinx.errors import SceneError
@@ -18,48 +16,24 @@ from bone_dolfinx.scene import from_dict
 from bone_dolfinx.stepping import Simulation, run_scene
 
 
-def _deformed(sim):
-    """A deformed state with a non-uniform density iterate (every term of the tangent non-zero)."""
-    s, m = sim.solver, sim.model
-    m.load_factor.value, m.dt.value = 1.0, 5.0
-    V = m.unknown.function_space
-    x = V.tabulate_dof_coordinates()
-    comp = np.arange(V.dofmap.index_map_bs)
-    m.unknown.x.array[:] = (1e-2 * np.sin(x[:, 0:1] + comp) * (1 + x[:, 1:2] * x[:, 2:3])).ravel()
-    s.u.x.petsc_vec.copy(s.x)
-    s.form_residual(s.snes, s.x, s.b)  # the local density step, as in a Newton iteration
-
-
 @pytest.mark.mpi
 def test_the_factored_operator_equals_the_assembled_tangent():
     sim = Simulation(cantilever("factored", 3))
     s = sim.solver
     try:
-        _deformed(sim)
+        deformed(sim)
         s.reset_preconditioner()
         s.form_jacobian(s.snes, s.x, s.case_operator.mat, s.case_operator.mat)  # refresh + factorisation
-        s.A.zeroEntries()
-        dolfinx.fem.petsc.assemble_matrix(s.A, s.J_form, bcs=s.bcs)  # the reference: the coupled matrix
-        s.A.assemble()
-        d = s.x.duplicate()
-        d.setArray(np.cos(3.0 * np.arange(d.getLocalSize()) + d.getOwnershipRange()[0]))
-        y_matrix, y_factored = d.duplicate(), d.duplicate()
-        s.A.mult(d, y_matrix)
-        s.case_operator.mat.mult(d, y_factored)
-        y_factored.axpy(-1.0, y_matrix)
-        assert y_matrix.norm() > 1.0
-        assert y_factored.norm() <= 1e-13 * y_matrix.norm(), (y_factored.norm(), y_matrix.norm())
+        diff, ref = against_assembled(s, s.case_operator.mat)
+        assert ref > 1.0
+        assert diff <= 1e-13 * ref, (diff, ref)
     finally:
         s.destroy()
 
 
 def _run(scene):
-    sim = Simulation(scene)
-    try:
-        summary = sim.run()
-        return summary, global_density(sim.model.rho_k), sim.solver.case_operator
-    finally:
-        sim.solver.destroy()
+    summary, density, solver = run(scene)
+    return summary, density, solver.case_operator
 
 
 def _shared_fixes(scene):

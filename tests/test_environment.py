@@ -165,13 +165,14 @@ def test_the_tests_compile_their_forms_at_O1_and_runs_at_dolfinxs_O2():
     bound = Path.home() / ".config" / "dolfinx" / "dolfinx_jit_options.json"
     if bound.exists():  # docker/run (not a native host)
         assert json.loads(bound.read_text()) == production
-    code = ("import dolfinx.jit; o = dolfinx.jit.get_options(); "
-            "print(o['cffi_extra_compile_args'], o['timeout'])")
+    code = ("import json, dolfinx.jit; o = dolfinx.jit.get_options(); "
+            "print(json.dumps([o['cffi_extra_compile_args'], o['timeout']]))")
     env = {k: v for k, v in os.environ.items() if k != "XDG_CONFIG_HOME"}  # a run, not a test
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-    assert out.stdout.split("]")[0].strip("[").replace("'", "").split(", ") == ["-O2", "-g0"]
+    flags, timeout = json.loads(out.stdout)
+    assert flags == ["-O2", "-g0"]
     if bound.exists():
-        assert out.stdout.split("]")[1].strip() == "600"
+        assert timeout == 600
 
 
 @pytest.mark.mpi
